@@ -1,0 +1,276 @@
+"""`offboard` command line: argument parsing, exit codes, progress bars — nothing else."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from offboard.control.errors import ControlError
+
+__all__ = ["main"]
+
+EXIT_OK = 0
+EXIT_USAGE = 2
+EXIT_DIVERGED = 3
+
+
+def _positive_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text!r}")
+    return x
+
+
+def _finite_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    return x
+
+
+def _saturation(text: str) -> float:
+    x = _finite_float(text)
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"saturation must be >= 0 N (0 = none), got {text!r}")
+    return math.inf if x == 0 else x
+
+
+def _positive_int(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return n
+
+
+def _build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="offboard",
+        description="Discrete NDO + I/O-linearizing attitude controller (offline experiment, benchmarks).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("simulate", help="run the paper's Sec. VI experiment offline (three variants)")
+    sim.add_argument("--params", default="paper", help="parameter file or shipped set name (default: paper)")
+    sim.add_argument("--json", action="store_true", help="print the report as one JSON object on stdout")
+    sim.add_argument("--ts", type=_positive_float, help="sampling time in s (the design is re-discretized)")
+    sim.add_argument("--knowledge", type=_positive_float, help="controller's fraction of the true parameters")
+    sim.add_argument("--saturation", type=_saturation, help="per-channel limit in N (N·m for yaw); 0 = none")
+    sim.add_argument("--disturbance", choices=["paper", "zero", "constant", "file"])
+    sim.add_argument("--disturbance-value", type=_finite_float, help="value of a constant disturbance (from 5 s)")
+    sim.add_argument("--disturbance-file", type=Path, help="CSV t_s,roll,pitch,yaw (implies --disturbance file)")
+    sim.add_argument("--disturbance-unit", choices=["torque", "acceleration", "channel"])
+    sim.add_argument("--disturbance-scale", type=_finite_float, help="multiply the disturbance profile")
+    sim.add_argument("--initial-deg", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"))
+    sim.add_argument("--initial-rate-deg-s", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"))
+    sim.add_argument("--duration", type=_positive_float, help="simulated seconds (default 20)")
+    sim.add_argument("--substeps", type=_positive_int, help="RK4 steps per control sample")
+    sim.add_argument("--variants", default="ndo,no_ndo,full_info", help="comma-separated subset")
+    sim.add_argument("--plot-dir", type=Path, default=Path("simulate-out"), help="where the PNGs go")
+    sim.add_argument("--no-plots", action="store_true", help="do not write figures")
+    sim.add_argument("--workers", type=_positive_int, help="processes for the variants (default: up to 3)")
+    sim.add_argument(
+        "--capacity",
+        action="store_true",
+        help="also find the largest scale of the disturbance profile the NDO variant rejects",
+    )
+    sim.add_argument("--fail-on-divergence", action="store_true", help=f"exit {EXIT_DIVERGED} if a run diverged")
+
+    bench = sub.add_parser("bench", help="benchmarks: controller step time, simulation speed")
+    bench.add_argument("what", choices=["step", "sim"])
+    bench.add_argument("--params", default="paper")
+    bench.add_argument("--json", action="store_true")
+    bench.add_argument("--samples", type=_positive_int, default=20000, help="steps timed (bench step)")
+    bench.add_argument("--repeats", type=_positive_int, default=1, help="experiment repeats (bench sim)")
+    bench.add_argument("--workers", type=_positive_int)
+
+    des = sub.add_parser("design", help="print a parameter set's design (poles, pre-controller, checks)")
+    des.add_argument("--params", default="paper")
+    des.add_argument("--ts", type=_positive_float)
+    return parser
+
+
+def _scenario_from_args(args: argparse.Namespace) -> tuple[Any, Any]:
+    from offboard.control.params import load_param_set
+    from offboard.sim.scenario import Scenario
+
+    pset = load_param_set(args.params)
+    sc = Scenario.from_param_set(pset)
+    disturbance = args.disturbance
+    if args.disturbance_file is not None and disturbance is None:
+        disturbance = "file"
+    changes: dict[str, Any] = {
+        "ts_s": args.ts,
+        "knowledge_factor": args.knowledge,
+        "disturbance": disturbance,
+        "disturbance_value": args.disturbance_value,
+        "disturbance_file": args.disturbance_file,
+        "disturbance_unit": args.disturbance_unit,
+        "disturbance_scale": args.disturbance_scale,
+        "duration_s": args.duration,
+        "substeps": args.substeps,
+    }
+    if args.saturation is not None:
+        changes["saturation"] = (args.saturation,) * 3
+    if args.initial_deg is not None:
+        changes["initial_euler_rad"] = tuple(math.radians(x) for x in args.initial_deg)
+    if args.initial_rate_deg_s is not None:
+        changes["initial_rate_rad_s"] = tuple(math.radians(x) for x in args.initial_rate_deg_s)
+    if args.disturbance_file is not None and not args.disturbance_file.exists():
+        raise ControlError(f"disturbance file {args.disturbance_file} does not exist")
+    return pset, sc.with_overrides(**changes)
+
+
+def _fmt(x: Any, width: int = 9) -> str:
+    if x is None:
+        return "—".rjust(width)
+    if isinstance(x, bool):
+        return ("yes" if x else "no").rjust(width)
+    if isinstance(x, float):
+        if x != 0 and (abs(x) < 1e-3 or abs(x) >= 1e5):
+            return f"{x:.2e}".rjust(width)
+        return f"{x:.4g}".rjust(width)
+    return str(x).rjust(width)
+
+
+def _print_table(report: dict[str, Any], out: Any) -> None:
+    cols = [
+        ("peak_8_20_deg", "pk8-20°"),
+        ("peak_8p5_20_deg", "pk8.5-20°"),
+        ("p2p_8_20_deg", "p2p°"),
+        ("rms_8_20_deg", "rms°"),
+        ("settle_0p5deg_after_5s_s", "st0.5°s"),
+        ("settle_0p1deg_after_5s_s", "st0.1°s"),
+        ("reject_10pct_after_5s_s", "rej10%s"),
+        ("err_at_4p99_deg", "e4.99°"),
+        ("err_at_7p99_deg", "e7.99°"),
+        ("u_max_abs", "|u|max"),
+        ("u_demand_max_abs", "|u|dem"),
+        ("saturated_fraction", "sat.frac"),
+        ("diverged", "diverged"),
+    ]
+    head = f"{'variant':<10}{'axis':<6}" + "".join(c[1].rjust(10) for c in cols)
+    print(head, file=out)
+    print("-" * len(head), file=out)
+    for vname, axes in report["variants"].items():
+        for ax, m in axes.items():
+            print(f"{vname:<10}{ax:<6}" + "".join(_fmt(m.get(k), 10) for k, _ in cols), file=out)
+    r = report["peak_ratio_no_ndo_over_ndo"]
+    print("\npeak ratio (no NDO / NDO) on [8, 20] s: " + ", ".join(f"{k} {_fmt(v, 0)}" for k, v in r.items()), file=out)
+    for ax, ex in report.get("ratios", {}).items():
+        print(
+            f"  {ax}: p2p NDO/no-NDO {_fmt(ex['p2p_ratio_ndo_over_no_ndo'], 0)}, "
+            f"peak NDO/full-info {_fmt(ex['peak_ratio_ndo_over_full_info'], 0)}",
+            file=out,
+        )
+    if "capacity" in report:
+        print("\ndisturbance capacity (NDO variant):", file=out)
+        for ax, c in report["capacity"]["axes"].items():
+            print(f"  {ax}: static authority {_fmt(c['static_authority'], 0)} {report['capacity']['unit']}", file=out)
+        print(
+            f"  largest rejected profile scale: {_fmt(report['capacity']['max_rejected_scale'], 0)}"
+            f" (first failing scale {_fmt(report['capacity']['min_failed_scale'], 0)})",
+            file=out,
+        )
+    for name, why in report.get("diverged", {}).items():
+        print(f"\nDIVERGED: {name}: {why}", file=out)
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from offboard.sim.capacity import disturbance_capacity
+    from offboard.sim.experiment import run_experiment
+
+    pset, sc = _scenario_from_args(args)
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    bad = [v for v in variants if v not in ("ndo", "no_ndo", "full_info")]
+    if bad or not variants:
+        raise ControlError(f"--variants: unknown variant(s) {', '.join(bad) or '(none)'}; use ndo,no_ndo,full_info")
+    workers = args.workers or min(3, os.cpu_count() or 1)
+    total = sc.n_samples * len(variants)
+    bar = None
+    if sys.stderr.isatty() and total > 20000:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="sample", desc="simulate", file=sys.stderr, leave=False)
+    try:
+        result = run_experiment(pset, sc, variants, progress=bar.update if bar else None, workers=workers)
+    finally:
+        if bar is not None:
+            bar.close()
+    report = result.report()
+    if args.capacity:
+        report["capacity"] = disturbance_capacity(pset, sc)
+    if not args.no_plots:
+        from offboard.sim.plots import write_figures
+
+        paths = write_figures(result, args.plot_dir)
+        report["figures"] = [str(p) for p in paths]
+    if args.json:
+        json.dump(report, sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        _print_table(report, sys.stdout)
+        if not args.no_plots:
+            print(f"\nfigures: {', '.join(report['figures'])}")
+    for name, why in report["diverged"].items():
+        print(f"offboard simulate: {name} diverged: {why}", file=sys.stderr)
+    if args.fail_on_divergence and report["diverged"]:
+        return EXIT_DIVERGED
+    return EXIT_OK
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from offboard.bench import bench_sim, bench_step
+
+    if args.what == "step":
+        res = bench_step(args.params, samples=args.samples)
+    else:
+        res = bench_sim(args.params, workers=args.workers, repeats=args.repeats)
+    if args.json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k:>24}: {v}")
+    return EXIT_OK
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from offboard.control.params import load_param_set
+
+    pset = load_param_set(args.params)
+    print(json.dumps(pset.design_at(args.ts).summary(), indent=2))
+    return EXIT_OK
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _build_parser()
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "simulate":
+            return _cmd_simulate(args)
+        if args.command == "bench":
+            return _cmd_bench(args)
+        return _cmd_design(args)
+    except ControlError as exc:
+        print(f"offboard {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

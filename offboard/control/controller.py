@@ -1,0 +1,213 @@
+"""The per-sample attitude controller: NDO (13–14) → law (24) → saturation → pre-controller (27).
+
+One :meth:`AttitudeController.step` per sample takes the measured Euler angles and Euler
+rates at k and returns the three channel commands with the internals (v, d̂, saturation) for
+logging. Pure: no I/O, no clock; the same object runs offline and in flight.
+
+Causal state (docs/paper-decisions.md, D1): the model state x2(k) = Ξ(k+1) is predicted from
+the measurement by eq. (12) read forward, x2 = Ξ(k) + T·Ξ̇(k); the NDO uses the outcome of
+u(k−1) at sample k (see :mod:`offboard.control.ndo`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal, NamedTuple
+
+from offboard.control.design import ControllerDesign
+from offboard.control.errors import DesignError, ParameterError
+from offboard.control.model import PlantModel, Vec3
+from offboard.control.ndo import DisturbanceObserver
+from offboard.control.precontroller import PreController
+
+__all__ = [
+    "AttitudeController",
+    "AttitudeMeasurement",
+    "ControlOutput",
+    "DisturbanceSource",
+]
+
+DisturbanceSource = Literal["ndo", "none", "known"]
+_INF3: Vec3 = (math.inf, math.inf, math.inf)
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeMeasurement:
+    """What the controller needs per sample: ZYX Euler angles and Euler-angle rates at k.
+
+    ``omega_r_rad_s`` is the residual rotor speed Ω_r of the gyroscopic term (0 if unknown).
+    """
+
+    euler_rad: Vec3
+    euler_rate_rad_s: Vec3
+    omega_r_rad_s: float = 0.0
+
+
+class ControlOutput(NamedTuple):
+    """One sample's command and internals. u: u2, u3 in N and u4 in N·m (Sec. II)."""
+
+    u: Vec3  # applied, after saturation
+    u_demand: Vec3  # what eq. (24) asked for
+    v: Vec3  # pre-controller output, eq. (27)
+    d_hat: Vec3  # disturbance used by the law, per-step units (T²·d̄)
+    saturated: tuple[bool, bool, bool]
+    error_rad: Vec3  # reference − measured angle
+    valid: bool  # False: a non-finite input or output was replaced by a zero command
+
+
+class AttitudeController:
+    """Three-axis discrete NDO + I/O-linearizing controller of the paper.
+
+    ``disturbance`` selects what the law uses for d̂: ``"ndo"`` (the paper's proposal),
+    ``"none"`` (d̂ = 0, "without NDO") or ``"known"`` (the true disturbance is passed to
+    :meth:`step`, "full information").
+    """
+
+    __slots__ = (
+        "_b0",
+        "_design",
+        "_g",
+        "_hold_zero",
+        "_model",
+        "_ndo",
+        "_pre",
+        "_rho",
+        "_source",
+        "_ts",
+        "_u_limit",
+    )
+
+    def __init__(
+        self,
+        design: ControllerDesign,
+        model: PlantModel,
+        *,
+        u_limit: Vec3 = _INF3,
+        d_hat_bound_rad_s2: Vec3 = _INF3,
+        disturbance: DisturbanceSource = "ndo",
+    ) -> None:
+        if abs(design.ts_s - model.ts_s) > 1e-12 * design.ts_s:
+            raise DesignError(
+                f"design is stated at T = {design.ts_s} s but the model at {model.ts_s} s; "
+                "re-discretize the design first (offboard.control.design.rediscretize)"
+            )
+        if any(not (lim > 0) for lim in u_limit):
+            raise ParameterError(f"saturation limits must be > 0 (inf for none), got {u_limit!r}")
+        if disturbance not in ("ndo", "none", "known"):
+            raise ParameterError(f"disturbance source must be ndo, none or known, got {disturbance!r}")
+        ts = design.ts_s
+        self._design = design
+        self._model = model
+        self._ts = ts
+        self._rho = design.spec.rho
+        self._b0 = design.spec.model_numerator
+        self._g = model.g
+        self._u_limit = u_limit
+        self._source = disturbance
+        bound = tuple(b * ts * ts for b in d_hat_bound_rad_s2)
+        self._ndo = DisturbanceObserver(design.spec.ndo_gain, bound)  # type: ignore[arg-type]
+        self._pre = PreController(design)
+        self._hold_zero = (False, False, False)
+
+    @property
+    def design(self) -> ControllerDesign:
+        return self._design
+
+    @property
+    def ts_s(self) -> float:
+        return self._ts
+
+    @property
+    def precontroller(self) -> PreController:
+        return self._pre
+
+    @property
+    def observer(self) -> DisturbanceObserver:
+        return self._ndo
+
+    def reset(self) -> None:
+        """Zero the integrator, the pre-controller lag and the disturbance estimate."""
+        self._ndo.reset()
+        self._pre.reset()
+
+    def step(
+        self,
+        meas: AttitudeMeasurement,
+        reference_rad: Vec3 = (0.0, 0.0, 0.0),
+        known_disturbance_rad_s2: Vec3 | None = None,
+    ) -> ControlOutput:
+        ts = self._ts
+        ang = meas.euler_rad
+        rate = meas.euler_rate_rad_s
+        # x1 = Ξ(k), relative to the reference on the circle so yaw never jumps by 2π.
+        x1 = (
+            reference_rad[0] + ((ang[0] - reference_rad[0] + math.pi) % _TWO_PI - math.pi),
+            reference_rad[1] + ((ang[1] - reference_rad[1] + math.pi) % _TWO_PI - math.pi),
+            reference_rad[2] + ((ang[2] - reference_rad[2] + math.pi) % _TWO_PI - math.pi),
+        )
+        x2 = (x1[0] + ts * rate[0], x1[1] + ts * rate[1], x1[2] + ts * rate[2])  # eq. (12)
+        error = (reference_rad[0] - x1[0], reference_rad[1] - x1[1], reference_rad[2] - x1[2])
+        if not all(math.isfinite(x) for x in (*x2, meas.omega_r_rad_s, *reference_rad)):
+            return self._invalid(error)
+
+        d_ndo = self._ndo.update(x2)
+        if self._source == "ndo":
+            d_hat = d_ndo
+        elif self._source == "known":
+            if known_disturbance_rad_s2 is None:
+                raise ParameterError("disturbance='known' needs known_disturbance_rad_s2 at every step")
+            t2 = ts * ts
+            kd = known_disturbance_rad_s2
+            d_hat = (kd[0] * t2, kd[1] * t2, kd[2] * t2)
+        else:
+            d_hat = (0.0, 0.0, 0.0)
+
+        f = self._model.f(x1, x2, meas.omega_r_rad_s)
+        v = self._pre.output(error)
+        r1, r2, r3 = self._rho
+        b0 = self._b0
+        g = self._g
+        lim = self._u_limit
+        u_dem = [0.0, 0.0, 0.0]
+        u = [0.0, 0.0, 0.0]
+        sat = [False, False, False]
+        hold = [False, False, False]
+        int_sign = self._pre.integrator_gain * b0  # sign of ∂u/∂I up to g·ρ1
+        for a in range(3):
+            # eq. (24)
+            ud = (b0 * v[a] - r1 * (f[a] + d_hat[a]) - r2 * x2[a] - r3 * x1[a]) / (g[a] * r1)
+            u_dem[a] = ud
+            la = lim[a]
+            if ud > la:
+                u[a] = la
+                sat[a] = True
+            elif ud < -la:
+                u[a] = -la
+                sat[a] = True
+            else:
+                u[a] = ud
+            if sat[a]:
+                # Anti-windup: do not integrate in the direction that deepens the saturation.
+                du_di = int_sign / (g[a] * r1)
+                hold[a] = du_di * error[a] * ud > 0.0
+        if not all(math.isfinite(x) for x in u_dem):
+            return self._invalid(error)
+        u_applied = (u[0], u[1], u[2])
+        self._ndo.record(f, g, u_applied)
+        self._pre.advance(error, (hold[0], hold[1], hold[2]))
+        return ControlOutput(
+            u_applied,
+            (u_dem[0], u_dem[1], u_dem[2]),
+            v,
+            d_hat,
+            (sat[0], sat[1], sat[2]),
+            error,
+            True,
+        )
+
+    def _invalid(self, error: Vec3) -> ControlOutput:
+        zero = (0.0, 0.0, 0.0)
+        self._ndo.forget()
+        return ControlOutput(zero, zero, zero, self._ndo.estimate, self._hold_zero, error, False)

@@ -1,0 +1,82 @@
+"""Discretized attitude models ``Ξ(k+2) = f_Ξ(k) + g_Ξ·u(k) + d(k)`` (eqs. 8–9).
+
+The control law, the pre-controller and the NDO are written once against
+:class:`PlantModel`; each output mode supplies its own f and g. Here: the paper's rigid-body
+torque model (Appendix A, eqs. A.2–A.7) with the errata fixed.
+
+State convention (eqs. 8–10): ``x1 = Ξ(k)``, ``x2 = Ξ(k+1)``, per axis (roll, pitch, yaw), in rad.
+``d(k) = T²·d̄(k)`` is in the same per-step units (rad), d̄ in rad/s².
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+from offboard.control.errors import ParameterError
+from offboard.control.vehicle import VehicleParams
+
+__all__ = ["PlantModel", "TorqueModel", "Vec3"]
+
+Vec3 = tuple[float, float, float]
+
+
+class PlantModel(Protocol):
+    """What the NDO and the I/O-linearizing law need to know about the loop below them."""
+
+    @property
+    def ts_s(self) -> float: ...
+
+    @property
+    def g(self) -> Vec3:
+        """Input gains g_Ξ of eq. (9), per axis."""
+        ...
+
+    def f(self, x1: Vec3, x2: Vec3, omega_r_rad_s: float) -> Vec3:
+        """Drift f_Ξ(k) of eq. (9), per axis."""
+        ...
+
+
+class TorqueModel:
+    """Appendix A: moment channels u2, u3 (N) and u4 (N·m) drive the rigid body (eqs. A.2–A.7).
+
+    Errata applied (docs/paper-decisions.md, E1–E4): the gyroscopic term of roll uses the
+    pitch rate and that of pitch the roll rate with the opposite sign (A.3/A.5 print the yaw
+    rate); the yaw channel is u4 (eq. 7 prints u3); A.3 prints x2(k+2) for x2(k+1).
+    """
+
+    __slots__ = ("_drag", "_g", "_gyro", "_inertia_coupling", "_ts")
+
+    def __init__(self, vehicle: VehicleParams, ts_s: float) -> None:
+        if not ts_s > 0:
+            raise ParameterError(f"sampling time must be > 0 s, got {ts_s!r}")
+        v = vehicle
+        ix, iy, iz = v.inertia_kg_m2
+        k4, k5, k6 = v.k_rot
+        self._ts = ts_s
+        # T·K·l/I for roll and pitch, T·K/I for yaw (eq. 7 has no l on the drag).
+        self._drag = (ts_s * k4 * v.l_m / ix, ts_s * k5 * v.l_m / iy, ts_s * k6 / iz)
+        self._inertia_coupling = ((iy - iz) / ix, (iz - ix) / iy, (ix - iy) / iz)
+        self._gyro = (ts_s * v.jr_kg_m2 / ix, ts_s * v.jr_kg_m2 / iy)
+        self._g = (ts_s**2 * v.l_m / ix, ts_s**2 * v.l_m / iy, ts_s**2 / iz)
+
+    @property
+    def ts_s(self) -> float:
+        return self._ts
+
+    @property
+    def g(self) -> Vec3:
+        """g_φ = T² l/I_x, g_θ = T² l/I_y, g_ψ = T²/I_z (eqs. A.3, A.5, A.7)."""
+        return self._g
+
+    def f(self, x1: Vec3, x2: Vec3, omega_r_rad_s: float) -> Vec3:
+        """f_Ξ(k) of eqs. (A.3), (A.5), (A.7)."""
+        dphi = x2[0] - x1[0]
+        dtheta = x2[1] - x1[1]
+        dpsi = x2[2] - x1[2]
+        c_r, c_p, c_y = self._drag
+        k_r, k_p, k_y = self._inertia_coupling
+        gy_r, gy_p = self._gyro
+        f_roll = (2.0 - c_r) * x2[0] + (c_r - 1.0) * x1[0] + dtheta * dpsi * k_r + dtheta * gy_r * omega_r_rad_s
+        f_pitch = (2.0 - c_p) * x2[1] + (c_p - 1.0) * x1[1] + dphi * dpsi * k_p - dphi * gy_p * omega_r_rad_s
+        f_yaw = (2.0 - c_y) * x2[2] + (c_y - 1.0) * x1[2] + dphi * dtheta * k_y
+        return (f_roll, f_pitch, f_yaw)

@@ -1,0 +1,88 @@
+"""The discrete nonlinear disturbance observer, eqs. (13)–(14), implemented causally.
+
+With β(x2) = L·x2 (the paper's choice), eqs. (13)–(14) give
+
+    d̂(k+1) = (1 − L)·d̂(k) + L·(x2(k+1) − f(k) − g·u(k)),
+
+the model residual low-pass filtered with pole 1 − L. This is the form implemented: it is
+algebraically identical to the z-recursion (a test runs both side by side) and lets the
+estimate be bounded without winding up the internal state.
+
+Causality: x2(k+1) = Ξ(k+2) is known only at sample k+1, so the update that uses the outcome
+of u(k) runs at the start of sample k+1, before u(k+1) is computed. u(k) is the command
+actually applied (after saturation), so saturation is not mistaken for a disturbance.
+"""
+
+from __future__ import annotations
+
+import math
+
+from offboard.control.errors import DesignError
+from offboard.control.model import Vec3
+
+__all__ = ["DisturbanceObserver"]
+
+
+class DisturbanceObserver:
+    """Three-axis NDO with gain L (eq. 14) and an optional bound on |d̂| (model units, rad/step²)."""
+
+    __slots__ = ("_bound", "_d_hat", "_gain", "_pred")
+
+    def __init__(self, gain: float, bound: Vec3 = (math.inf, math.inf, math.inf)) -> None:
+        if not (math.isfinite(gain) and abs(1.0 - gain) < 1.0):
+            raise DesignError(f"NDO gain L = {gain!r} must satisfy |1 − L| < 1 (eq. 18)")
+        if any(not b > 0 for b in bound):
+            raise DesignError(f"NDO bound must be > 0 on every axis, got {bound!r}")
+        self._gain = gain
+        self._bound = bound
+        self._d_hat: list[float] = [0.0, 0.0, 0.0]
+        self._pred: Vec3 | None = None
+
+    @property
+    def gain(self) -> float:
+        return self._gain
+
+    @property
+    def estimate(self) -> Vec3:
+        """d̂(k), the current estimate (rad per step², i.e. T²·d̄)."""
+        d = self._d_hat
+        return (d[0], d[1], d[2])
+
+    def reset(self, d_hat: Vec3 = (0.0, 0.0, 0.0)) -> None:
+        self._d_hat = list(d_hat)
+        self._pred = None
+
+    def update(self, x2_now: Vec3) -> Vec3:
+        """Take x2(k) = Ξ(k+1) (predicted from this sample's measurement) and return d̂(k).
+
+        Uses the prediction f(k−1) + g·u(k−1) stored by :meth:`record`. On the first sample
+        (nothing recorded yet) the estimate stays at its reset value.
+        """
+        pred = self._pred
+        if pred is not None:
+            L = self._gain
+            d = self._d_hat
+            for i in range(3):
+                raw = (1.0 - L) * d[i] + L * (x2_now[i] - pred[i])
+                b = self._bound[i]
+                if raw > b:
+                    raw = b
+                elif raw < -b:
+                    raw = -b
+                elif math.isnan(raw):  # a bad sample: keep the previous estimate
+                    raw = d[i]
+                d[i] = raw
+        return self.estimate
+
+    def forget(self) -> None:
+        """Drop the stored prediction: the next sample does not update the estimate (used
+        after a sample whose command was not computed, so no stale residual is formed)."""
+        self._pred = None
+
+    def record(self, f_now: Vec3, g: Vec3, u_applied: Vec3) -> None:
+        """Store f(k) + g·u(k), the model's prediction of x2(k+1) without disturbance."""
+        self._pred = (
+            f_now[0] + g[0] * u_applied[0],
+            f_now[1] + g[1] * u_applied[1],
+            f_now[2] + g[2] * u_applied[2],
+        )
