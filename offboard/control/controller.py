@@ -132,6 +132,22 @@ class AttitudeController:
         self._ndo.reset()
         self._pre.reset()
 
+    def engage(self, meas: AttitudeMeasurement) -> None:
+        """Bumpless start from the measured attitude (docs/paper-decisions.md, D7).
+
+        Resets the NDO and preloads the pre-controller's integrator with the v that holds the
+        current angles at rest under the linearized model: v_hold = (ρ1 + ρ2 + ρ3)·Ξ/b0. A
+        reference step from there then follows G_C(z) = N_C/D_C(z), instead of the overshoot
+        an integrator started at zero adds to the initial-condition response.
+        """
+        self._ndo.reset()
+        k = sum(self._rho) / self._b0
+        ang = meas.euler_rad
+        if not all(math.isfinite(a) for a in ang):
+            self._pre.reset()
+            return
+        self._pre.preload((k * ang[0], k * ang[1], k * ang[2]))
+
     def step(
         self,
         meas: AttitudeMeasurement,

@@ -4,7 +4,8 @@ A parameter file has these tables (see params/paper.toml for a commented example
 
 * ``[vehicle]``    the true vehicle (Table I); the plant simulates it.
 * ``[controller]`` ``knowledge_factor`` — the controller's model is this fraction of every true
-                   value (Sec. VI: 0.8) — and ``ts_s``, the sampling time to run at.
+                   value (Sec. VI: 0.8) —, ``ts_s``, the sampling time to run at, and
+                   ``bumpless_start`` (preload the integrator from the first measurement).
 * ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles.
 * ``[limits]``     ``saturation`` per channel (N, N, N·m; 0 = none) and ``d_hat_bound_rad_s2``.
 * ``[scenario]``   the offline experiment (read by :mod:`offboard.sim.scenario`).
@@ -69,6 +70,7 @@ class ParamSet:
     vehicle: VehicleParams
     knowledge_factor: float
     ts_s: float
+    bumpless_start: bool
     design_spec: DesignSpec
     limits: LimitsConfig
     scenario: Mapping[str, Any] = field(default_factory=dict)
@@ -123,6 +125,9 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
     knowledge = ctl.pop("knowledge_factor", 1.0)
     spec = DesignSpec.from_mapping(raw["design"])
     ts = ctl.pop("ts_s", spec.ts_s)
+    bumpless = ctl.pop("bumpless_start", False)
+    if not isinstance(bumpless, bool):
+        raise ParameterError(f"controller.bumpless_start must be true or false, got {bumpless!r}")
     if ctl:
         raise ParameterError(f"controller: unknown key(s) {', '.join(sorted(ctl))}")
     if isinstance(ts, bool) or not isinstance(ts, int | float) or not (math.isfinite(ts) and ts > 0):
@@ -140,6 +145,7 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
         vehicle=vehicle,
         knowledge_factor=float(knowledge),
         ts_s=float(ts),
+        bumpless_start=bumpless,
         design_spec=spec,
         limits=LimitsConfig.from_mapping(raw.get("limits", {})),
         scenario=dict(raw.get("scenario", {})),

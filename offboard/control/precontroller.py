@@ -47,6 +47,13 @@ class PreController:
         self._int = [0.0, 0.0, 0.0]
         self._lag = [0.0, 0.0, 0.0]
 
+    def preload(self, v_hold: Vec3) -> None:
+        """Bumpless start: set the states as if the loop had long been at rest with v = ``v_hold``
+        and zero error (I = v/(K·c_int), P = 0)."""
+        ki = self._gain * self._c_int
+        self._int = [v_hold[0] / ki, v_hold[1] / ki, v_hold[2] / ki]
+        self._lag = [0.0, 0.0, 0.0]
+
     def output(self, error: Vec3) -> Vec3:
         """v(k) from e(k) and the current states (does not advance them)."""
         K, ci, cp = self._gain, self._c_int, self._c_pole

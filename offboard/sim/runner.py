@@ -99,6 +99,9 @@ def run_variant(
     reason: str | None = None
     known = source == "known"
     report_every = max(1, n // 100)
+    if pset.bumpless_start:
+        s0 = plant.state
+        controller.engage(AttitudeMeasurement((s0[6], s0[7], s0[8]), (s0[9], s0[10], s0[11])))
     for k in range(n):
         t = k * ts
         s = plant.state
