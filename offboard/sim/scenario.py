@@ -49,7 +49,7 @@ class Scenario:
     knowledge_factor: float = 0.8
     saturation: Vec3 = (math.inf, math.inf, math.inf)
     d_hat_bound_rad_s2: Vec3 = (math.inf, math.inf, math.inf)
-    substeps: int = 4
+    substeps: int = 2
     divergence_deg: float = 90.0
 
     def __post_init__(self) -> None:

@@ -1,0 +1,73 @@
+"""Parameter files: the shipped sets load; bad files fail with a message naming file and key."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from offboard.control.errors import DesignError, ParameterError
+from offboard.control.params import PARAMS_DIR, load_param_set
+from offboard.control.vehicle import VehicleParams
+
+
+@pytest.mark.parametrize("path", sorted(PARAMS_DIR.glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_set_loads_and_is_a_usable_design(path: Path) -> None:
+    p = load_param_set(path)
+    assert p.name == path.stem
+    d = p.design_at()
+    assert all(abs(z) < 1 for z in d.closed_loop_poles)
+    for ts in (0.004, 0.01):
+        p.design_at(ts)  # carries to MAVLink link rates
+
+
+def test_paper_preset_is_table_one_and_section_six() -> None:
+    p = load_param_set("paper")
+    assert p.vehicle == VehicleParams()  # Table I defaults
+    assert p.knowledge_factor == 0.8
+    assert p.design_spec.rho == (1.0, -0.99, 0.0098)
+    assert p.design_spec.ndo_gain == 0.35
+    assert p.controller_vehicle.ix_kg_m2 == pytest.approx(1.0)
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    f = tmp_path / "p.toml"
+    f.write_text(text)
+    return f
+
+
+GOOD_DESIGN = """
+[design]
+ts_s = 0.001
+rho = [1.0, -0.99, 0.0098]
+closed_loop_den = [-0.9, -0.02]
+ndo_gain = 0.35
+"""
+
+
+@pytest.mark.parametrize(
+    ("text", "exc", "match"),
+    [
+        ("this is = not toml [", ParameterError, "not valid TOML"),
+        ("[vehicle]\nm_kg = 2.0\n", ParameterError, "missing \\[design\\]"),
+        (GOOD_DESIGN + "[vehicle]\nm_kg = nan\n", ParameterError, "vehicle.m_kg"),
+        (GOOD_DESIGN + "[vehicle]\nix_kg_m2 = -1.0\n", ParameterError, "vehicle.ix_kg_m2"),
+        (GOOD_DESIGN + "[vehicle]\nmass = 2.0\n", ParameterError, "unknown vehicle parameter"),
+        (GOOD_DESIGN.replace("ndo_gain = 0.35", "ndo_gain = 2.5"), DesignError, "NDO gain"),
+        (GOOD_DESIGN.replace("[-0.9, -0.02]", "[-2.5, 1.6]"), DesignError, "not stable"),
+        (GOOD_DESIGN.replace("ts_s = 0.001", "ts_s = 0.0"), DesignError, "sampling time"),
+        (GOOD_DESIGN.replace("ndo_gain = 0.35", ""), ParameterError, "missing key 'ndo_gain'"),
+        (GOOD_DESIGN + "[limits]\nsaturation = -3\n", ParameterError, "limits.saturation"),
+        (GOOD_DESIGN + "[controller]\nknowledge_factor = 0\n", ParameterError, "knowledge_factor"),
+    ],
+)
+def test_bad_files_are_refused_clearly(tmp_path: Path, text: str, exc: type[Exception], match: str) -> None:
+    f = _write(tmp_path, text)
+    with pytest.raises(exc, match=match) as info:
+        load_param_set(f)
+    assert str(f) in str(info.value)
+
+
+def test_unknown_name_lists_the_shipped_sets() -> None:
+    with pytest.raises(ParameterError, match=r"shipped sets: .*paper"):
+        load_param_set("no-such-set")
