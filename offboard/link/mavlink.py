@@ -1,0 +1,72 @@
+"""The one adapter around pymavlink's codec: dialect pinned (ardupilotmega, MAVLink 2), per-peer parsers.
+
+pymavlink is an excellent codec but selects dialects through module globals and environment
+variables; everything here imports the dialect module directly and never uses ``mavutil``'s
+connection machinery.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+__all__ = ["Codec", "MAVLinkMessage", "Parser", "mavlink"]
+
+log = logging.getLogger(__name__)
+
+MAVLinkMessage = Any  # pymavlink's MAVLink_message subclasses (untyped)
+
+
+class Codec:
+    """Encodes messages from one (sysid, compid) on one link; keeps that link's sequence number."""
+
+    def __init__(self, sysid: int, compid: int) -> None:
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.mav.robust_parsing = True
+
+    @property
+    def sysid(self) -> int:
+        return int(self.mav.srcSystem)
+
+    @property
+    def compid(self) -> int:
+        return int(self.mav.srcComponent)
+
+    def encode(self, msg: MAVLinkMessage) -> bytes:
+        buf: bytes = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return buf
+
+
+class Parser:
+    """Bytes → messages for one byte stream (one UDP peer or one TCP connection).
+
+    Malformed input (bad CRC, bad prefix, unknown ids, truncated frames) never raises: it is
+    counted in ``errors`` and dropped.
+    """
+
+    def __init__(self) -> None:
+        self._mav = mavlink.MAVLink(None)
+        self._mav.robust_parsing = True
+        self.errors = 0
+        self.received = 0
+
+    def feed(self, data: bytes) -> list[MAVLinkMessage]:
+        out: list[MAVLinkMessage] = []
+        try:
+            msgs = self._mav.parse_buffer(data) or []
+        except Exception as exc:  # pymavlink raises a few non-MAVError exceptions on garbage
+            log.debug("parser reset after %r", exc)
+            self.errors += 1
+            self._mav = mavlink.MAVLink(None)
+            self._mav.robust_parsing = True
+            return out
+        for m in msgs:
+            if m.get_type() == "BAD_DATA":
+                self.errors += 1
+                continue
+            self.received += 1
+            out.append(m)
+        return out

@@ -1,0 +1,217 @@
+"""MAVLink links over asyncio sockets, addressed by pymavlink-style connection strings.
+
+* ``udpout:HOST:PORT`` — send to HOST:PORT from an ephemeral local port, and also answer every
+  address that sends to us (PX4 SITL's offboard link behaves so: it targets 14540 and replies
+  to whoever talks to it).
+* ``udpin:HOST:PORT`` (or ``udp:``) — listen on HOST:PORT and answer the senders.
+* ``tcpin:HOST:PORT`` — TCP server; every accepted connection is a peer of the link.
+* ``tcp:HOST:PORT`` — TCP client.
+
+A :class:`Link` turns bytes into messages with one parser per peer, and messages into bytes
+with the link's own sequence number. It never raises on bad input; it counts it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+from offboard.link.mavlink import Codec, MAVLinkMessage, Parser
+
+__all__ = ["Link", "LinkUrl", "parse_url"]
+
+log = logging.getLogger(__name__)
+
+Scheme = Literal["udpout", "udpin", "tcpin", "tcp"]
+Peer = tuple[str, int]
+MAX_UDP_PEERS = 16
+
+
+@dataclass(frozen=True, slots=True)
+class LinkUrl:
+    scheme: Scheme
+    host: str
+    port: int
+
+    def __str__(self) -> str:
+        return f"{self.scheme}:{self.host}:{self.port}"
+
+
+def parse_url(url: str) -> LinkUrl:
+    """Parse ``scheme:host:port``; raise ValueError with the accepted forms on anything else."""
+    parts = url.strip().split(":")
+    forms = "udpout:HOST:PORT, udpin:HOST:PORT, udp:HOST:PORT, tcpin:HOST:PORT, tcp:HOST:PORT"
+    if len(parts) != 3:
+        raise ValueError(f"connection {url!r}: expected one of {forms}")
+    scheme, host, port_s = parts
+    scheme = {"udp": "udpin"}.get(scheme, scheme)
+    if scheme not in ("udpout", "udpin", "tcpin", "tcp"):
+        raise ValueError(f"connection {url!r}: unknown scheme {parts[0]!r}; expected one of {forms}")
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise ValueError(f"connection {url!r}: port {port_s!r} is not a number") from None
+    if not 0 < port < 65536:
+        raise ValueError(f"connection {url!r}: port {port} out of range")
+    if not host:
+        raise ValueError(f"connection {url!r}: empty host")
+    return LinkUrl(scheme, host, port)  # type: ignore[arg-type]
+
+
+MessageHandler = Callable[["Link", MAVLinkMessage], None]
+
+
+class Link:
+    """One MAVLink link (one ``--connect``), with its peers, parsers and encoder."""
+
+    def __init__(self, url: LinkUrl, codec: Codec, on_message: MessageHandler, index: int = 0) -> None:
+        self.url = url
+        self.index = index
+        self.codec = codec
+        self._on_message = on_message
+        self._parsers: dict[object, Parser] = {}
+        self._udp: asyncio.DatagramTransport | None = None
+        self._udp_peers: dict[Peer, float] = {}
+        self._tcp_server: asyncio.Server | None = None
+        self._tcp_writers: dict[object, asyncio.StreamWriter] = {}
+        self._tasks: set[asyncio.Task[None]] = set()
+        self.bytes_sent = 0
+        self.send_errors = 0
+
+    def __repr__(self) -> str:
+        return f"Link({self.url})"
+
+    @property
+    def parse_errors(self) -> int:
+        return sum(p.errors for p in self._parsers.values())
+
+    @property
+    def peer_count(self) -> int:
+        return len(self._udp_peers) + len(self._tcp_writers)
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        u = self.url
+        if u.scheme in ("udpout", "udpin"):
+            local = (u.host, u.port) if u.scheme == "udpin" else ("0.0.0.0" if u.host == "0.0.0.0" else u.host, 0)
+            transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(self), local_addr=local)
+            self._udp = transport
+            if u.scheme == "udpout":
+                self._udp_peers[(u.host, u.port)] = float("inf")  # the fixed target never expires
+        elif u.scheme == "tcpin":
+            self._tcp_server = await asyncio.start_server(self._serve_tcp, u.host, u.port)
+        else:
+            task = asyncio.create_task(self._tcp_client())
+            self._tasks.add(task)
+            task.add_done_callback(self._tasks.discard)
+
+    async def close(self) -> None:
+        for t in list(self._tasks):
+            t.cancel()
+        for t in list(self._tasks):
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        if self._udp is not None:
+            self._udp.close()
+        for w in list(self._tcp_writers.values()):
+            w.close()
+        if self._tcp_server is not None:
+            self._tcp_server.close()
+            with contextlib.suppress(Exception):
+                await self._tcp_server.wait_closed()
+
+    @property
+    def local_port(self) -> int | None:
+        if self._udp is not None:
+            return int(self._udp.get_extra_info("sockname")[1])
+        if self._tcp_server is not None and self._tcp_server.sockets:
+            return int(self._tcp_server.sockets[0].getsockname()[1])
+        return None
+
+    # -- sending -----------------------------------------------------------------------------
+    def send(self, msg: MAVLinkMessage) -> None:
+        """Encode with this link's codec and send to every peer."""
+        self.send_bytes(self.codec.encode(msg))
+
+    def send_bytes(self, data: bytes) -> None:
+        if self._udp is not None:
+            for peer in list(self._udp_peers):
+                try:
+                    self._udp.sendto(data, peer)
+                    self.bytes_sent += len(data)
+                except OSError:
+                    self.send_errors += 1
+        for key, w in list(self._tcp_writers.items()):
+            if w.is_closing():
+                self._tcp_writers.pop(key, None)
+                continue
+            if w.transport.get_write_buffer_size() > 1 << 20:
+                self.send_errors += 1  # a stalled client: drop rather than buffer without bound
+                continue
+            w.write(data)
+            self.bytes_sent += len(data)
+
+    # -- receiving ---------------------------------------------------------------------------
+    def _feed(self, peer: object, data: bytes) -> None:
+        parser = self._parsers.get(peer)
+        if parser is None:
+            parser = self._parsers[peer] = Parser()
+        for msg in parser.feed(data):
+            try:
+                self._on_message(self, msg)
+            except Exception:  # a handler bug must not kill the link
+                log.exception("%s: handler failed on %s", self, msg.get_type())
+
+    def _udp_datagram(self, data: bytes, addr: Peer) -> None:
+        peer = (addr[0], addr[1])
+        if peer not in self._udp_peers and len(self._udp_peers) >= MAX_UDP_PEERS:
+            learned = [p for p, t in self._udp_peers.items() if t != float("inf")]
+            oldest = min(learned, key=lambda p: self._udp_peers[p], default=None)
+            if oldest is not None:
+                del self._udp_peers[oldest]
+                self._parsers.pop(oldest, None)
+        if self._udp_peers.get(peer) != float("inf"):
+            self._udp_peers[peer] = time.monotonic()
+        self._feed(peer, data)
+
+    async def _serve_tcp(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        key = writer.get_extra_info("peername")
+        self._tcp_writers[key] = writer
+        log.info("%s: TCP client %s connected", self, key)
+        try:
+            while data := await reader.read(4096):
+                self._feed(key, data)
+        except (ConnectionError, OSError):
+            pass
+        finally:
+            self._tcp_writers.pop(key, None)
+            self._parsers.pop(key, None)
+            writer.close()
+            log.info("%s: TCP client %s disconnected", self, key)
+
+    async def _tcp_client(self) -> None:
+        while True:
+            try:
+                reader, writer = await asyncio.open_connection(self.url.host, self.url.port)
+            except OSError:
+                await asyncio.sleep(1.0)
+                continue
+            await self._serve_tcp(reader, writer)
+            await asyncio.sleep(1.0)
+
+
+class _UdpProtocol(asyncio.DatagramProtocol):
+    def __init__(self, link: Link) -> None:
+        self._link = link
+
+    def datagram_received(self, data: bytes, addr: tuple[str | object, int]) -> None:
+        self._link._udp_datagram(data, (str(addr[0]), int(addr[1])))
+
+    def error_received(self, exc: Exception) -> None:  # ICMP port unreachable: the peer is not up yet
+        log.debug("%s: %s", self._link, exc)

@@ -1,0 +1,488 @@
+"""The MAVLink side of the bundled plant: links, routing, telemetry streams, commands, parameters, clock.
+
+One :class:`SimBridge` owns the :class:`~sim_bridge.autopilot.Autopilot` (the emulated flight
+controller around the nonlinear plant) and every ``--connect`` link. Data flow per plant step:
+failsafe supervision → inner loops → RK4 → due telemetry streams. Received messages are routed
+like an autopilot does (ArduPilot's MAVLink routing / PX4's MAV_x_FORWARD): anything not
+addressed to the plant alone is forwarded, as raw bytes, to the other links.
+
+Clocks: in real-time mode the plant steps at SIM_TS against ``loop.time()`` and catches up
+after a stall (overruns are counted and reported); in lockstep it advances SIM_LOCKSTEP_DT per
+received setpoint (or per MAV_CMD_USER_1 with param1 = samples) and answers each step with
+ATTITUDE, so a loopback run is deterministic. HEARTBEAT always follows the wall clock (1 Hz),
+so clients stay connected while a lockstep plant waits.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from offboard.control.params import ParamSet
+from offboard.link.mavlink import Codec, MAVLinkMessage, mavlink
+from offboard.link.params import ParamError, ParamTable, param_id_str
+from offboard.link.transport import Link, parse_url
+from sim_bridge import telemetry
+from sim_bridge.autopilot import ACCEPTED, DENIED, FORCE_ARM_MAGIC, Autopilot
+from sim_bridge.flavour import Behaviour, FlavourSpec, flavour_spec
+from sim_bridge.sim_params import build_param_table
+
+__all__ = ["BridgeConfig", "SimBridge"]
+
+log = logging.getLogger(__name__)
+
+M = mavlink
+_DEFAULT_RATES_HZ: dict[str, dict[int, float]] = {
+    "px4": {
+        M.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+        M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+        M.MAVLINK_MSG_ID_ATTITUDE: 50.0,
+        M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 50.0,
+        M.MAVLINK_MSG_ID_ATTITUDE_TARGET: 10.0,
+        M.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 10.0,
+        M.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    },
+    "ardupilot": {},  # ArduPilot streams nothing but HEARTBEAT until asked
+}
+# REQUEST_DATA_STREAM groups (ArduPilot) → the messages we have in them.
+_DATA_STREAMS: dict[int, tuple[int, ...]] = {
+    M.MAV_DATA_STREAM_EXTENDED_STATUS: (M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_EXTENDED_SYS_STATE),
+    M.MAV_DATA_STREAM_POSITION: (M.MAVLINK_MSG_ID_LOCAL_POSITION_NED,),
+    M.MAV_DATA_STREAM_EXTRA1: (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION),
+    M.MAV_DATA_STREAM_EXTRA2: (M.MAVLINK_MSG_ID_ATTITUDE_TARGET,),
+}
+MAX_RATE_HZ = 1000.0
+MAX_CATCHUP_STEPS = 250
+LOCKSTEP_IDLE_RESEND_S = 0.2
+_WARN_INTERVAL_S = 1.0
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class BridgeConfig:
+    pset: ParamSet
+    flavour: str = "px4"
+    urls: tuple[str, ...] = ("udpout:127.0.0.1:14540",)
+    sysid: int = 1
+    compid: int = 1
+    lockstep: bool = False
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.sysid <= 255 or not 1 <= self.compid <= 255:
+            raise ValueError("sysid and compid must be in 1..255")
+        for u in self.urls:
+            parse_url(u)
+        flavour_spec(self.flavour)
+
+
+@dataclass(slots=True)
+class _LinkStreams:
+    intervals_s: dict[int, float] = field(default_factory=dict)
+    next_due_s: dict[int, float] = field(default_factory=dict)
+
+
+class SimBridge:
+    def __init__(self, config: BridgeConfig) -> None:
+        self.config = config
+        self.flavour: FlavourSpec = flavour_spec(config.flavour)
+        self.params: ParamTable = build_param_table(config.pset, self.flavour.name)
+        self.ap = Autopilot(self.flavour, self.params, config.pset.vehicle)
+        self.links: list[Link] = [
+            Link(parse_url(u), Codec(config.sysid, config.compid), self._on_message, index=i)
+            for i, u in enumerate(config.urls)
+        ]
+        self._streams: dict[int, _LinkStreams] = {}
+        for link in self.links:
+            rates = _DEFAULT_RATES_HZ[self.flavour.name]
+            self._streams[link.index] = _LinkStreams({k: 1.0 / v for k, v in rates.items()})
+        self.routes: dict[tuple[int, int], Link] = {}
+        self.steps = 0
+        self.overruns = 0
+        self.overrun_steps = 0
+        self.forwarded = 0
+        self._warned: dict[str, float] = {}
+        self._lockstep_last_step_wall = 0.0
+        self._stopping = asyncio.Event()
+        self.params.on_change(self._param_changed)
+
+    # -- properties ------------------------------------------------------------------------
+    @property
+    def sysid(self) -> int:
+        return self.config.sysid
+
+    @property
+    def compid(self) -> int:
+        return self.config.compid
+
+    @property
+    def now(self) -> float:
+        """Simulation time, s."""
+        return self.ap.plant.t_s
+
+    @property
+    def ts(self) -> float:
+        return self.params["SIM_TS"]
+
+    # -- lifecycle -------------------------------------------------------------------------
+    async def open(self) -> None:
+        for link in self.links:
+            await link.open()
+        log.info(
+            "sim-bridge %s sysid %d compid %d on %s%s",
+            self.flavour.name,
+            self.sysid,
+            self.compid,
+            ", ".join(str(lk.url) for lk in self.links),
+            " (lockstep)" if self.config.lockstep else "",
+        )
+
+    async def close(self) -> None:
+        for link in self.links:
+            await link.close()
+
+    def stop(self) -> None:
+        self._stopping.set()
+
+    async def run(self) -> None:
+        """Run until :meth:`stop`; a crash of the clock or heartbeat task stops the bridge too."""
+        await self.open()
+        clock = self._lockstep_idle_loop() if self.config.lockstep else self._realtime_loop()
+        tasks = [asyncio.create_task(self._heartbeat_loop()), asyncio.create_task(clock)]
+
+        def died(t: asyncio.Task[None]) -> None:
+            if not t.cancelled() and t.exception() is not None:
+                log.error("sim-bridge task failed: %r", t.exception())
+                self.stop()
+
+        for t in tasks:
+            t.add_done_callback(died)
+        try:
+            await self._stopping.wait()
+        finally:
+            for t in tasks:
+                t.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+            await self.close()
+
+    # -- clocks ----------------------------------------------------------------------------
+    async def _heartbeat_loop(self) -> None:
+        while True:
+            self.broadcast(telemetry.heartbeat(self.ap))
+            await asyncio.sleep(1.0)
+
+    async def _realtime_loop(self) -> None:
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        sim0 = self.now
+        last_report = t0
+        while True:
+            ts = self.ts
+            target = int((loop.time() - t0) / ts)
+            done = round((self.now - sim0) / ts)
+            behind = target - done
+            if behind > MAX_CATCHUP_STEPS:
+                skipped = behind - MAX_CATCHUP_STEPS
+                self.overruns += 1
+                self.overrun_steps += skipped
+                t0 += skipped * ts  # drop the time we cannot simulate: the clock stays honest
+                behind = MAX_CATCHUP_STEPS
+                if loop.time() - last_report > 5.0:
+                    last_report = loop.time()
+                    log.warning("real-time overrun: %d steps dropped so far", self.overrun_steps)
+                    self._statustext(M.MAV_SEVERITY_WARNING, f"SIM: overrun, {self.overrun_steps} steps dropped")
+            for _ in range(max(0, behind)):
+                self._step_once()
+            self._flush_events()
+            next_t = t0 + (round((self.now - sim0) / ts) + 1) * ts
+            await asyncio.sleep(max(0.0, next_t - loop.time()))
+            if ts != self.ts:  # SIM_TS changed: restart the schedule from here
+                t0, sim0 = loop.time(), self.now
+
+    def _step_once(self) -> None:
+        self.ap.step(self.ts, self.now)
+        self.steps += 1
+        self._service_streams()
+
+    def lockstep_advance(self, samples: int = 1) -> None:
+        """Advance ``samples`` control samples of SIM_LOCKSTEP_DT and answer with ATTITUDE."""
+        n = max(1, round(self.params["SIM_LOCKSTEP_DT"] / self.ts)) * samples
+        for _ in range(n):
+            self._step_once()
+        self._lockstep_last_step_wall = time.monotonic()
+        self.broadcast(telemetry.attitude(self.ap))
+        if self._stream_on(M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION):
+            self.broadcast(telemetry.attitude_quaternion(self.ap))
+        self._flush_events()
+
+    async def _lockstep_idle_loop(self) -> None:
+        """While no setpoint arrives, repeat the current ATTITUDE so a controller can start."""
+        while True:
+            await asyncio.sleep(LOCKSTEP_IDLE_RESEND_S)
+            self.ap.tick(self.now)
+            self._flush_events()
+            if time.monotonic() - self._lockstep_last_step_wall >= LOCKSTEP_IDLE_RESEND_S:
+                self.broadcast(telemetry.attitude(self.ap))
+
+    # -- sending ---------------------------------------------------------------------------
+    def broadcast(self, msg: MAVLinkMessage, exclude: Link | None = None) -> None:
+        for link in self.links:
+            if link is not exclude:
+                link.send(msg)
+
+    def _statustext(self, severity: int, text: str) -> None:
+        log.info("STATUSTEXT %s", text)
+        self.broadcast(telemetry.statustext(severity, text))
+
+    def _flush_events(self) -> None:
+        while self.ap.events:
+            ev = self.ap.events.popleft()
+            self._statustext(ev.severity, ev.text)
+
+    def _warn_once(self, key: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._warned.get(key, -math.inf) >= _WARN_INTERVAL_S:
+            self._warned[key] = now
+            self._statustext(M.MAV_SEVERITY_WARNING, text)
+
+    def _stream_on(self, msgid: int) -> bool:
+        return any(s.intervals_s.get(msgid, 0.0) > 0 for s in self._streams.values())
+
+    def _service_streams(self) -> None:
+        now = self.now
+        for link in self.links:
+            st = self._streams[link.index]
+            for msgid, interval in st.intervals_s.items():
+                if interval <= 0:
+                    continue
+                due = st.next_due_s.get(msgid, now)
+                if now + 1e-9 >= due:
+                    link.send(telemetry.BUILDERS[msgid](self.ap))
+                    due += interval
+                    st.next_due_s[msgid] = due if due > now else now + interval
+
+    # -- receiving -------------------------------------------------------------------------
+    def _on_message(self, link: Link, msg: MAVLinkMessage) -> None:
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if src == (self.sysid, self.compid):
+            return  # our own message looped back
+        self.routes[src] = link
+        tsys = getattr(msg, "target_system", None)
+        tcomp = getattr(msg, "target_component", None)
+        for_us = tsys is None or tsys in (0, self.sysid)
+        if for_us and tcomp is not None and tcomp not in (0, self.compid):
+            for_us = False
+        self._forward(link, msg, tsys, tcomp)
+        if for_us:
+            self._handle(link, msg)
+
+    def _forward(self, origin: Link, msg: MAVLinkMessage, tsys: int | None, tcomp: int | None) -> None:
+        if len(self.links) < 2:
+            return
+        if tsys == self.sysid and tcomp == self.compid:
+            return  # for the plant alone
+        buf = bytes(msg.get_msgbuf())
+        targets: Iterable[Link]
+        if tsys is None or tsys == 0:
+            targets = self.links
+        else:
+            known = {lk for (s, c), lk in self.routes.items() if s == tsys and (not tcomp or c == tcomp)}
+            targets = known if known else self.links
+        for lk in targets:
+            if lk is not origin:
+                lk.send_bytes(buf)
+                self.forwarded += 1
+
+    def _handle(self, link: Link, msg: MAVLinkMessage) -> None:
+        mtype = msg.get_type()
+        handler = getattr(self, f"_on_{mtype.lower()}", None)
+        if handler is not None:
+            handler(link, msg)
+
+    # messages ------------------------------------------------------------------------------
+    def _on_command_long(self, link: Link, msg: MAVLinkMessage) -> None:
+        p = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+        self._command(link, msg, int(msg.command), p)
+
+    def _on_command_int(self, link: Link, msg: MAVLinkMessage) -> None:
+        p = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z]
+        self._command(link, msg, int(msg.command), p)
+
+    def _ack(self, link: Link, msg: MAVLinkMessage, command: int, result: int) -> None:
+        link.send(M.MAVLink_command_ack_message(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _command(self, link: Link, msg: MAVLinkMessage, cmd: int, p: list[float]) -> None:
+        def finite(*idx: int) -> bool:
+            return all(math.isfinite(p[i]) for i in idx)
+
+        result = M.MAV_RESULT_UNSUPPORTED
+        follow_up: list[MAVLinkMessage] = []
+        now = self.now
+        if cmd == M.MAV_CMD_COMPONENT_ARM_DISARM:
+            if finite(0) and p[0] in (0.0, 1.0):
+                force = math.isfinite(p[1]) and int(p[1]) == FORCE_ARM_MAGIC
+                result, _ = self.ap.arm(p[0] == 1.0, force, now)
+            else:
+                result = DENIED
+                self._warn_once("arm", "Arm/disarm: param1 must be 0 or 1")
+        elif cmd == M.MAV_CMD_DO_SET_MODE:
+            if finite(0, 1) and int(p[0]) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+                if self.flavour.name == "px4":
+                    sub = int(p[2]) if math.isfinite(p[2]) else 0
+                    custom = (int(p[1]) & 0xFF) << 16 | (sub & 0xFF) << 24
+                else:
+                    custom = int(p[1])
+                result, _ = self.ap.set_mode(self.flavour.mode_by_custom(custom), now)
+            else:
+                result = DENIED
+        elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
+            result = self._set_interval(link, p[0], p[1]) if finite(0, 1) else DENIED
+        elif cmd == M.MAV_CMD_GET_MESSAGE_INTERVAL:
+            if finite(0) and int(p[0]) in telemetry.STREAMABLE:
+                iv = self._streams[link.index].intervals_s.get(int(p[0]), 0.0)
+                follow_up.append(M.MAVLink_message_interval_message(int(p[0]), int(iv * 1e6) if iv > 0 else -1))
+                result = ACCEPTED
+            else:
+                result = DENIED
+        elif cmd in (M.MAV_CMD_REQUEST_MESSAGE, M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, M.MAV_CMD_GET_HOME_POSITION):
+            mid = {
+                M.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: M.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                M.MAV_CMD_GET_HOME_POSITION: M.MAVLINK_MSG_ID_HOME_POSITION,
+            }.get(cmd)
+            if mid is None:
+                mid = int(p[0]) if finite(0) else -1
+            if mid in telemetry.BUILDERS:
+                follow_up.append(telemetry.BUILDERS[mid](self.ap))
+                result = ACCEPTED
+            else:
+                result = DENIED
+        elif cmd == M.MAV_CMD_USER_1:
+            if not self.config.lockstep:
+                result = DENIED
+            else:
+                n = int(p[0]) if finite(0) and 1 <= p[0] <= 100000 else 1
+                self._ack(link, msg, cmd, ACCEPTED)
+                self.lockstep_advance(n)
+                return
+        self._ack(link, msg, cmd, result)
+        for m in follow_up:
+            link.send(m)
+        self._flush_events()
+
+    def _set_interval(self, link: Link, msgid_f: float, interval_us: float) -> int:
+        msgid = int(msgid_f)
+        if msgid not in telemetry.STREAMABLE:
+            return DENIED
+        st = self._streams[link.index]
+        if interval_us < 0:
+            st.intervals_s[msgid] = 0.0
+        elif interval_us == 0:
+            default = _DEFAULT_RATES_HZ[self.flavour.name].get(msgid)
+            st.intervals_s[msgid] = 1.0 / default if default else 0.0
+        else:
+            st.intervals_s[msgid] = max(interval_us * 1e-6, 1.0 / MAX_RATE_HZ)
+        st.next_due_s[msgid] = self.now
+        return ACCEPTED
+
+    def _on_request_data_stream(self, link: Link, msg: MAVLinkMessage) -> None:
+        ids: tuple[int, ...]
+        if msg.req_stream_id == M.MAV_DATA_STREAM_ALL:
+            ids = tuple(i for group in _DATA_STREAMS.values() for i in group)
+        else:
+            ids = _DATA_STREAMS.get(msg.req_stream_id, ())
+        rate = float(msg.req_message_rate)
+        for i in ids:
+            us = (1e6 / rate) if (msg.start_stop and rate > 0) else -1.0
+            self._set_interval(link, float(i), us)
+
+    def _on_set_mode(self, link: Link, msg: MAVLinkMessage) -> None:
+        result, _ = self.ap.set_mode(self.flavour.mode_by_custom(int(msg.custom_mode)), self.now)
+        self._ack(link, msg, M.MAVLINK_MSG_ID_SET_MODE, result)  # ArduPilot acks SET_MODE like a command
+        self._flush_events()
+
+    def _on_set_attitude_target(self, link: Link, msg: MAVLinkMessage) -> None:
+        if self.flavour.name == "ardupilot" and self.ap.mode.behaviour is not Behaviour.EXTERNAL:
+            self._warn_once("notguided", "Attitude target ignored: not in GUIDED/GUIDED_NOGPS")
+        else:
+            tb = getattr(msg, "thrust_body", None)
+            thrust_body = tuple(tb) if tb is not None else (0.0, 0.0, -float(msg.thrust))
+            why = self.ap.on_attitude_target(
+                int(msg.type_mask),
+                tuple(msg.q),
+                (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate),
+                float(msg.thrust),
+                thrust_body,
+                self.now,
+            )
+            if why:
+                self._warn_once("att:" + why, f"Attitude target rejected: {why}")
+        if self.config.lockstep:
+            self.lockstep_advance()
+
+    def _on_set_actuator_control_target(self, link: Link, msg: MAVLinkMessage) -> None:
+        if self.ap.mode.behaviour is not Behaviour.EXTERNAL:
+            self._warn_once("act-mode", "Actuator target ignored: not in OFFBOARD/GUIDED")
+        else:
+            why = self.ap.on_actuator_target(int(msg.group_mlx), list(msg.controls), self.now)
+            if why:
+                self._warn_once("act:" + why, f"Actuator target rejected: {why}")
+        if self.config.lockstep:
+            self.lockstep_advance()
+
+    def _on_timesync(self, link: Link, msg: MAVLinkMessage) -> None:
+        if msg.tc1 == 0:
+            link.send(M.MAVLink_timesync_message(int(self.now * 1e9), msg.ts1))
+
+    # parameters ----------------------------------------------------------------------------
+    def _on_param_request_list(self, link: Link, msg: MAVLinkMessage) -> None:
+        asyncio.get_running_loop().create_task(self._send_param_list(link))
+
+    async def _send_param_list(self, link: Link) -> None:
+        for i, name in enumerate(self.params.names):
+            link.send(self.params.param_value_msg(name))
+            if i % 16 == 15:
+                await asyncio.sleep(0.002)  # pace the burst like an autopilot does
+
+    def _on_param_request_read(self, link: Link, msg: MAVLinkMessage) -> None:
+        name = param_id_str(msg.param_id) if msg.param_index < 0 else self.params.name_at(int(msg.param_index))
+        if name is None or name not in self.params:
+            self._warn_once("pread", f"Param read: unknown {param_id_str(msg.param_id) or msg.param_index}")
+            return
+        link.send(self.params.param_value_msg(name))
+
+    def _on_param_set(self, link: Link, msg: MAVLinkMessage) -> None:
+        name = param_id_str(msg.param_id)
+        if name not in self.params:
+            self._warn_once("pset:" + name, f"Param set: unknown parameter {name}")
+            return
+        try:
+            value = self.params.decode_set(name, float(msg.param_value), int(msg.param_type))
+            self.params.set(name, value)
+        except ParamError as exc:
+            self._statustext(M.MAV_SEVERITY_WARNING, f"Param rejected: {exc}"[:50])
+            log.warning("param set refused: %s", exc)
+        # answer every PARAM_SET, also a refused one (unchanged value), on every link
+        self.broadcast(self.params.param_value_msg(name))
+        self._flush_events()
+
+    def _param_changed(self, name: str, value: float) -> None:
+        log.info("param %s = %g", name, value)
+
+    # -- introspection for tests and status ------------------------------------------------
+    def status(self) -> dict[str, Any]:
+        return {
+            "t_s": self.now,
+            "steps": self.steps,
+            "armed": self.ap.armed,
+            "mode": self.ap.mode.name,
+            "failsafe": self.ap.failsafe,
+            "overruns": self.overruns,
+            "overrun_steps": self.overrun_steps,
+            "forwarded": self.forwarded,
+            "parse_errors": sum(lk.parse_errors for lk in self.links),
+            "setpoints_accepted": self.ap.counters.setpoints_accepted,
+            "setpoints_rejected": self.ap.counters.setpoints_rejected,
+        }

@@ -1,0 +1,79 @@
+"""The autopilot's own loops below an attitude or rate setpoint, like PX4's mc_att/mc_rate_control.
+
+Attitude: P on the quaternion error → body-rate setpoint (clamped to SIM_RATE_MAX).
+Rate: PID on body rates → angular-acceleration demand → channel moments through the plant's
+own inertia and lever arm (u2, u3 = I α / l; u4 = I_z α), saturated; the integrator stops
+in the direction of saturation and is reset on disarm or mode change.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from offboard.control.kinematics import body_rates_from_euler_rates
+from offboard.control.model import Vec3
+from offboard.link.frames import Quat, quat_from_euler, quat_mul
+
+__all__ = ["Gains", "InnerLoops"]
+
+
+@dataclass(frozen=True, slots=True)
+class Gains:
+    att_p: float = 6.0
+    rate_p: float = 20.0
+    rate_i: float = 10.0
+    rate_d: float = 0.0
+    rate_max: float = 3.5
+    u_max: float = 24.0
+
+
+class InnerLoops:
+    def __init__(self) -> None:
+        self._integ = [0.0, 0.0, 0.0]
+        self._prev_rate: Vec3 | None = None
+
+    def reset(self) -> None:
+        self._integ = [0.0, 0.0, 0.0]
+        self._prev_rate = None
+
+    @staticmethod
+    def attitude_to_rates(q_sp: Quat, euler: Vec3, gains: Gains, yaw_rate_ff: float = 0.0) -> Vec3:
+        """Body-rate setpoint from the attitude error q_err = q⁻¹ ⊗ q_sp (shortest rotation)."""
+        q = quat_from_euler(*euler)
+        q_inv = (q[0], -q[1], -q[2], -q[3])
+        e = quat_mul(q_inv, q_sp)
+        sign = 1.0 if e[0] >= 0 else -1.0
+        k = 2.0 * gains.att_p * sign
+        lim = gains.rate_max
+        rates = (k * e[1], k * e[2], k * e[3] + yaw_rate_ff)
+        return (max(-lim, min(lim, rates[0])), max(-lim, min(lim, rates[1])), max(-lim, min(lim, rates[2])))
+
+    def rates_to_moments(
+        self,
+        rate_sp: Vec3,
+        euler: Vec3,
+        euler_rate: Vec3,
+        dt: float,
+        gains: Gains,
+        inertia: Vec3,
+        arm: Vec3,
+    ) -> Vec3:
+        """Channel moments (u2, u3 in N; u4 in N·m) from the body-rate error."""
+        omega = body_rates_from_euler_rates(euler, euler_rate)
+        prev = self._prev_rate if self._prev_rate is not None else omega
+        self._prev_rate = omega
+        out = [0.0, 0.0, 0.0]
+        for a in range(3):
+            sp = rate_sp[a] if math.isfinite(rate_sp[a]) else 0.0
+            err = sp - omega[a]
+            d_omega = (omega[a] - prev[a]) / dt if dt > 0 else 0.0
+            alpha = gains.rate_p * err + gains.rate_i * self._integ[a] - gains.rate_d * d_omega
+            u = alpha * inertia[a] / arm[a]
+            lim = gains.u_max
+            saturated_up = u > lim
+            saturated_down = u < -lim
+            if not ((saturated_up and err > 0) or (saturated_down and err < 0)):
+                self._integ[a] += err * dt
+            out[a] = max(-lim, min(lim, u)) if math.isfinite(u) else 0.0
+        return (out[0], out[1], out[2])
