@@ -1,0 +1,134 @@
+"""Start the real `sim-bridge` command on loopback ports and talk to it with pymavlink."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink import mavutil
+
+os.environ.setdefault("MAVLINK20", "1")
+
+
+def free_port(kind: int = socket.SOCK_DGRAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class Bridge:
+    def __init__(self, proc: subprocess.Popen[str], ports: list[int], log: Path, log_file: Any) -> None:
+        self.proc = proc
+        self.ports = ports
+        self.log = log
+        self._log_file = log_file
+
+    @property
+    def port(self) -> int:
+        return self.ports[0]
+
+    def stop(self, sig: int = signal.SIGTERM) -> int:
+        try:
+            if self.proc.poll() is None:
+                self.proc.send_signal(sig)
+                try:
+                    return self.proc.wait(timeout=10)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait()
+                    raise
+            return int(self.proc.returncode)
+        finally:
+            self._log_file.close()
+
+    def log_text(self) -> str:
+        return self.log.read_text()
+
+
+@pytest.fixture
+def start_bridge(tmp_path: Path) -> Iterator[Callable[..., Bridge]]:
+    bridges: list[Bridge] = []
+
+    def start(*args: str, links: list[str] | None = None) -> Bridge:
+        ports: list[int] = []
+        connect: list[str] = []
+        for spec in links or ["udpout"]:
+            port = free_port(socket.SOCK_STREAM if spec.startswith("tcp") else socket.SOCK_DGRAM)
+            ports.append(port)
+            connect += ["--connect", f"{spec}:127.0.0.1:{port}"]
+        log = tmp_path / f"bridge{len(bridges)}.log"
+        log_file = log.open("w")
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "sim_bridge.cli", *connect, *args, "--log-level", "INFO"],
+            stdout=subprocess.DEVNULL, stderr=log_file, text=True,
+        )
+        b = Bridge(proc, ports, log, log_file)
+        bridges.append(b)
+        return b
+
+    yield start
+    for b in bridges:
+        with contextlib.suppress(Exception):
+            b.stop()
+
+
+_OPEN: list[Any] = []
+
+
+@pytest.fixture(autouse=True)
+def _close_peers() -> Iterator[None]:
+    yield
+    while _OPEN:
+        with contextlib.suppress(Exception):
+            _OPEN.pop().close()
+
+
+def gcs(port: int, *, listen: bool = True, sysid: int = 255, compid: int = 190) -> Any:
+    """A pymavlink peer: listening (for udpout bridges) or sending to the bridge (udpin/tcpin)."""
+    url = f"udpin:127.0.0.1:{port}" if listen else f"udpout:127.0.0.1:{port}"
+    m = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, dialect="ardupilotmega")
+    _OPEN.append(m)
+    if not listen:
+        m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    hb = m.wait_heartbeat(timeout=10)
+    assert hb is not None, "no HEARTBEAT from sim-bridge"
+    m.target_system, m.target_component = 1, 1
+    return m
+
+
+def recv(m: Any, mtype: str | list[str], timeout: float = 3.0, cond: Callable[[Any], bool] | None = None) -> Any:
+    """The next message of ``mtype`` (satisfying ``cond``) within ``timeout`` s, else None."""
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        msg = m.recv_match(type=mtype, blocking=True, timeout=left)
+        if msg is not None and (cond is None or cond(msg)):
+            return msg
+    return None
+
+
+def command(m: Any, cmd: int, *params: float, timeout: float = 3.0) -> int:
+    p = [*params, *[0.0] * (7 - len(params))]
+    m.mav.command_long_send(1, 1, cmd, 0, *p)
+    ack = recv(m, "COMMAND_ACK", timeout, lambda a: a.command == cmd)
+    assert ack is not None, f"no COMMAND_ACK for {cmd}"
+    return int(ack.result)
+
+
+def recv_until(m: Any, types: list[str], done: Callable[[list[Any]], bool], timeout: float = 3.0) -> list[Any]:
+    """Collect messages of ``types`` until ``done(collected)`` or the timeout."""
+    out: list[Any] = []
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0 and not done(out):
+        msg = m.recv_match(type=types, blocking=True, timeout=left)
+        if msg is not None:
+            out.append(msg)
+    return out

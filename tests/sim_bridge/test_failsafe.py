@@ -1,0 +1,129 @@
+"""Offboard-loss failsafe: fires within the timeout after the stream stops, and not before."""
+
+from __future__ import annotations
+
+import math
+import re
+import struct
+import time
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+from pymavlink import mavutil
+
+from .conftest import Bridge, command, gcs, recv
+
+M = mavutil.mavlink
+
+
+def drain(m: Any) -> list[Any]:
+    out = []
+    while (msg := m.recv_match(blocking=False)) is not None:
+        out.append(msg)
+    return out
+
+
+def set_param(m: Any, name: str, value: float) -> None:
+    m.param_set_send(name, value)
+    pv = recv(m, "PARAM_VALUE", 2.0, lambda p: p.param_id == name)
+    assert pv is not None and pv.param_value == pytest.approx(value)
+
+
+def set_px4_int_param(m: Any, name: str, value: int) -> None:
+    """PX4 carries INT32 parameters byte-wise in the float field (as QGC and MAVSDK send them)."""
+    wire = struct.unpack("<f", struct.pack("<i", value))[0]
+    m.mav.param_set_send(1, 1, name.encode(), wire, M.MAV_PARAM_TYPE_INT32)
+    pv = recv(m, "PARAM_VALUE", 2.0, lambda p: p.param_id == name)
+    assert pv is not None and pv.param_type == M.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == value
+
+
+def test_px4_failsafe_real_time(start_bridge: Callable[..., Bridge]) -> None:
+    b = start_bridge("--flavour", "px4")
+    m = gcs(b.port)
+    set_param(m, "COM_OF_LOSS_T", 0.5)
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    for _ in range(20):
+        m.mav.set_attitude_target_send(0, 1, 1, 0, (1, 0, 0, 0), 0, 0, 0, 0.5)
+        time.sleep(0.02)
+    assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == 0
+    # streaming at 20 Hz for 2 s: no failsafe, still OFFBOARD
+    seen: list[Any] = []
+    t_end = time.monotonic() + 2.0
+    while time.monotonic() < t_end:
+        m.mav.set_attitude_target_send(0, 1, 1, 0, (1, 0, 0, 0), 0, 0, 0, 0.5)
+        time.sleep(0.05)
+        seen += drain(m)
+    assert not [s for s in seen if s.get_type() == "STATUSTEXT" and "Failsafe" in s.text]
+    hbs = [h for h in seen if h.get_type() == "HEARTBEAT" and h.get_srcComponent() == 1]
+    assert hbs and all(mavutil.mode_string_v10(h) == "OFFBOARD" for h in hbs)
+    # stop: the failsafe fires after COM_OF_LOSS_T, not before, and says so
+    t_stop = time.monotonic()
+    st = recv(m, "STATUSTEXT", 3.0, lambda s: "Failsafe activated" in s.text)
+    delay = time.monotonic() - t_stop
+    assert st is not None
+    assert 0.45 <= delay <= 0.5 + 0.3, delay
+    age = float(re.search(r"\(([\d.]+) s\)", st.text).group(1))  # type: ignore[union-attr]
+    assert 0.5 <= age <= 0.52  # in simulated time the check is exact to a plant step
+    hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.get_srcComponent() == 1)
+    assert mavutil.mode_string_v10(hb) == "ALTCTL"  # COM_OBL_RC_ACT = 1: level hold
+    assert hb.system_status == M.MAV_STATE_CRITICAL
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def lockstep_step(m: Any, samples: int) -> None:
+    assert command(m, M.MAV_CMD_USER_1, samples) == 0
+
+
+def test_px4_failsafe_in_lockstep_is_exact(start_bridge: Callable[..., Bridge]) -> None:
+    b = start_bridge("--flavour", "px4", "--lockstep")
+    m = gcs(b.port)
+    set_px4_int_param(m, "COM_OBL_RC_ACT", 4)  # Land
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    for _ in range(50):
+        m.mav.set_attitude_target_send(0, 1, 1, 0, (1, 0, 0, 0), 0, 0, 0, 0.5)
+        assert recv(m, "ATTITUDE", 2.0) is not None  # each setpoint is answered by one step
+    assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == 0
+    drain(m)
+    lockstep_step(m, 990)  # 0.991 s of simulated silence < COM_OF_LOSS_T = 1 s
+    time.sleep(0.3)
+    assert not [s for s in drain(m) if s.get_type() == "STATUSTEXT" and "Failsafe" in s.text]
+    lockstep_step(m, 20)
+    st = recv(m, "STATUSTEXT", 2.0, lambda s: "Failsafe activated" in s.text)
+    assert st is not None and "(1.00 s)" in st.text
+    hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.get_srcComponent() == 1)
+    assert mavutil.mode_string_v10(hb) == "LAND"
+
+
+def test_throttle_ignored_setpoints_are_not_proof_of_life_on_px4(start_bridge: Callable[..., Bridge]) -> None:
+    b = start_bridge("--flavour", "px4", "--lockstep")
+    m = gcs(b.port)
+    for _ in range(10):
+        m.mav.set_attitude_target_send(0, 1, 1, 64, (1, 0, 0, 0), 0, 0, 0, 0.0)
+        recv(m, "ATTITUDE", 2.0)
+    assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == M.MAV_RESULT_TEMPORARILY_REJECTED
+
+
+def test_ardupilot_levels_after_guid_timeout(start_bridge: Callable[..., Bridge]) -> None:
+    b = start_bridge("--flavour", "ardupilot", "--lockstep")
+    m = gcs(b.port)
+    assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 4) == 0  # GUIDED
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    # roll 10 deg target
+    qr = (math.cos(math.radians(5)), math.sin(math.radians(5)), 0.0, 0.0)
+    for _ in range(500):
+        m.mav.set_attitude_target_send(0, 1, 1, 7, qr, 0, 0, 0, 0.5)
+        att = recv(m, "ATTITUDE", 2.0)
+    assert att is not None and att.roll > 0.05
+    drain(m)
+    lockstep_step(m, 2900)  # GUID_TIMEOUT = 3 s
+    time.sleep(0.3)
+    assert not [s for s in drain(m) if s.get_type() == "STATUSTEXT" and "timeout" in s.text]
+    lockstep_step(m, 200)
+    assert recv(m, "STATUSTEXT", 2.0, lambda s: "timeout, levelling" in s.text) is not None
+    lockstep_step(m, 3000)
+    att = recv(m, "ATTITUDE", 2.0)
+    assert abs(att.roll) < 0.01  # levelled
+    hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.get_srcComponent() == 1)
+    assert mavutil.mode_string_v10(hb) == "GUIDED"  # ArduPilot stays in Guided
