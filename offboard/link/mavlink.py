@@ -40,28 +40,50 @@ class Codec:
         return buf
 
 
+_STX = (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2)
+
+
 class Parser:
     """Bytes → messages for one byte stream (one UDP peer or one TCP connection).
 
     Malformed input (bad CRC, bad prefix, unknown ids, truncated frames) never raises: it is
     counted in ``errors`` and dropped.
+
+    Datagram links (``feed(..., datagram=True)``): pymavlink, MAVSDK, PX4 and ArduPilot write
+    whole frames per UDP datagram, but a serial-to-UDP bridge may split one. So an incomplete
+    frame left at the end of a datagram is kept for the next one *unless* that datagram starts
+    with a frame marker: then the stale fragment is dropped (one error) and the new frame parses
+    intact. A truncated frame can therefore never swallow the well-formed frame behind it, which a
+    plain stream parser (pymavlink's, the C library's) does.
     """
 
     def __init__(self) -> None:
-        self._mav = mavlink.MAVLink(None)
-        self._mav.robust_parsing = True
+        self._mav = self._new()
         self.errors = 0
         self.received = 0
 
-    def feed(self, data: bytes) -> list[MAVLinkMessage]:
+    @staticmethod
+    def _new() -> Any:
+        mav = mavlink.MAVLink(None)
+        mav.robust_parsing = True
+        return mav
+
+    @property
+    def pending(self) -> int:
+        """Bytes of an incomplete frame held for the next read."""
+        return int(self._mav.buf_len())
+
+    def feed(self, data: bytes, *, datagram: bool = False) -> list[MAVLinkMessage]:
         out: list[MAVLinkMessage] = []
+        if datagram and data and data[0] in _STX and self.pending:
+            self.errors += 1  # a stale fragment before a fresh frame: drop the fragment, not the frame
+            self._mav = self._new()
         try:
             msgs = self._mav.parse_buffer(data) or []
         except Exception as exc:  # pymavlink raises a few non-MAVError exceptions on garbage
             log.debug("parser reset after %r", exc)
             self.errors += 1
-            self._mav = mavlink.MAVLink(None)
-            self._mav.robust_parsing = True
+            self._mav = self._new()
             return out
         for m in msgs:
             if m.get_type() == "BAD_DATA":

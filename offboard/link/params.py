@@ -144,9 +144,7 @@ class ParamTable:
         if param_type == mavlink.MAV_PARAM_TYPE_REAL32 or spec.kind == "float":
             return float(param_value)
         if self.flavour == "px4":
-            if not math.isfinite(param_value) and not math.isnan(param_value):
-                pass  # bit patterns of large ints may read as inf/nan floats; decode the bits anyway
-            raw = struct.pack("<f", param_value)
+            raw = struct.pack("<f", param_value)  # the bits are the integer (even if they read as NaN/inf)
             if param_type in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_INT8):
                 return float(struct.unpack("<i", raw)[0])
             return float(struct.unpack("<I", raw)[0])

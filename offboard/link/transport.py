@@ -158,11 +158,11 @@ class Link:
             self.bytes_sent += len(data)
 
     # -- receiving ---------------------------------------------------------------------------
-    def _feed(self, peer: object, data: bytes) -> None:
+    def _feed(self, peer: object, data: bytes, datagram: bool = False) -> None:
         parser = self._parsers.get(peer)
         if parser is None:
             parser = self._parsers[peer] = Parser()
-        for msg in parser.feed(data):
+        for msg in parser.feed(data, datagram=datagram):
             try:
                 self._on_message(self, msg)
             except Exception:  # a handler bug must not kill the link
@@ -178,7 +178,7 @@ class Link:
                 self._parsers.pop(oldest, None)
         if self._udp_peers.get(peer) != float("inf"):
             self._udp_peers[peer] = time.monotonic()
-        self._feed(peer, data)
+        self._feed(peer, data, datagram=True)
 
     async def _serve_tcp(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
         key = writer.get_extra_info("peername")

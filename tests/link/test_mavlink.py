@@ -1,0 +1,62 @@
+"""The per-peer parser: garbage never raises, and never costs the well-formed frame behind it."""
+
+from __future__ import annotations
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from offboard.link.mavlink import Codec, Parser, mavlink
+
+
+def _frame(seq_cmd: int = 400) -> bytes:
+    codec = Codec(255, 190)
+    return codec.encode(mavlink.MAVLink_command_long_message(1, 1, seq_cmd, 0, 1, 0, 0, 0, 0, 0, 0))
+
+
+@settings(max_examples=300, deadline=None)
+@given(garbage=st.lists(st.binary(min_size=0, max_size=300), max_size=8))
+def test_a_frame_after_any_garbage_datagrams_is_received(garbage: list[bytes]) -> None:
+    p = Parser()
+    for g in garbage:
+        p.feed(g, datagram=True)
+    got = p.feed(_frame(), datagram=True)
+    assert [m.get_type() for m in got] == ["COMMAND_LONG"]
+    assert got[0].command == 400
+
+
+@given(prefix=st.binary(min_size=1, max_size=40))
+def test_truncated_frame_then_good_frame(prefix: bytes) -> None:
+    good = _frame()
+    p = Parser()
+    p.feed(good[: max(1, len(good) // 2)], datagram=True)  # truncated
+    got = p.feed(good, datagram=True)
+    assert [m.command for m in got] == [400]
+    assert p.errors >= 1
+    del prefix
+
+
+def test_frame_split_across_datagrams_reassembles() -> None:
+    """A serial-to-UDP bridge may cut a frame anywhere; the continuation does not start with STX."""
+    frames = _frame(401) + _frame(402)
+    cut = next(i for i in range(5, len(frames)) if frames[i] not in (0xFD, 0xFE))
+    p = Parser()
+    got = p.feed(frames[:cut], datagram=True) + p.feed(frames[cut:], datagram=True)
+    assert [m.command for m in got] == [401, 402]
+    assert p.errors == 0
+
+
+def test_stream_mode_counts_errors_and_keeps_going() -> None:
+    good = _frame()
+    corrupt = bytearray(good)
+    corrupt[-1] ^= 0xFF  # CRC
+    p = Parser()
+    got = p.feed(bytes(corrupt) + good + b"\x00\x01\x02" + good)
+    assert [m.command for m in got] == [400, 400]
+    assert p.errors >= 1 and p.received == 2
+
+
+def test_codec_sequence_wraps() -> None:
+    codec = Codec(1, 1)
+    msg = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)
+    seqs = [codec.encode(msg)[4] for _ in range(258)]
+    assert seqs[:3] == [0, 1, 2] and seqs[255] == 255 and seqs[256] == 0
