@@ -423,7 +423,9 @@ class SimBridge:
             self.lockstep_advance()
 
     def _on_set_actuator_control_target(self, link: Link, msg: MAVLinkMessage) -> None:
-        if self.ap.mode.behaviour is not Behaviour.EXTERNAL:
+        # PX4 takes offboard setpoints as proof of life in any mode (OFFBOARD needs them first) and
+        # applies them only in OFFBOARD; ArduPilot, like for attitude targets, only in GUIDED.
+        if self.flavour.name == "ardupilot" and self.ap.mode.behaviour is not Behaviour.EXTERNAL:
             self._warn_once("act-mode", "Actuator target ignored: not in OFFBOARD/GUIDED")
         else:
             why = self.ap.on_actuator_target(int(msg.group_mlx), list(msg.controls), self.now)

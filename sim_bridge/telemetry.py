@@ -26,7 +26,8 @@ _SENSORS = (
 
 
 def _ms(t_s: float) -> int:
-    return int(t_s * 1000.0) & 0xFFFFFFFF
+    """time_boot_ms; rounded, since the plant clock is a float sum of steps (0.003 may be 0.00299…)."""
+    return round(t_s * 1000.0) & 0xFFFFFFFF
 
 
 def heartbeat(ap: Autopilot) -> MAVLinkMessage:

@@ -6,6 +6,7 @@ import contextlib
 import os
 import signal
 import socket
+import struct
 import subprocess
 import sys
 import time
@@ -97,9 +98,12 @@ def gcs(port: int, *, listen: bool = True, sysid: int = 255, compid: int = 190) 
     url = f"udpin:127.0.0.1:{port}" if listen else f"udpout:127.0.0.1:{port}"
     m = mavutil.mavlink_connection(url, source_system=sysid, source_component=compid, dialect="ardupilotmega")
     _OPEN.append(m)
-    if not listen:
-        m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-    hb = m.wait_heartbeat(timeout=10)
+    hb = None
+    deadline = time.monotonic() + 10.0
+    while hb is None and time.monotonic() < deadline:
+        if not listen:  # announce ourselves until the bridge (still starting, perhaps) answers
+            m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS, mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+        hb = m.wait_heartbeat(timeout=0.5 if not listen else 10.0)
     assert hb is not None, "no HEARTBEAT from sim-bridge"
     m.target_system, m.target_component = 1, 1
     return m
@@ -132,3 +136,18 @@ def recv_until(m: Any, types: list[str], done: Callable[[list[Any]], bool], time
         if msg is not None:
             out.append(msg)
     return out
+
+
+def set_param(m: Any, name: str, value: float) -> None:
+    m.param_set_send(name, value)
+    pv = recv(m, "PARAM_VALUE", 2.0, lambda p: p.param_id == name)
+    assert pv is not None and pv.param_value == pytest.approx(value)
+
+
+def set_px4_int_param(m: Any, name: str, value: int) -> None:
+    """PX4 carries INT32 parameters byte-wise in the float field (as QGC and MAVSDK send them)."""
+    wire = struct.unpack("<f", struct.pack("<i", value))[0]
+    m.mav.param_set_send(1, 1, name.encode(), wire, mavutil.mavlink.MAV_PARAM_TYPE_INT32)
+    pv = recv(m, "PARAM_VALUE", 2.0, lambda p: p.param_id == name)
+    assert pv is not None and pv.param_type == mavutil.mavlink.MAV_PARAM_TYPE_INT32
+    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == value

@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import math
 import re
-import struct
 import time
 from collections.abc import Callable
 from typing import Any
 
-import pytest
 from pymavlink import mavutil
 
-from .conftest import Bridge, command, gcs, recv
+from .conftest import Bridge, command, gcs, recv, set_param, set_px4_int_param
 
 M = mavutil.mavlink
 
@@ -22,21 +20,6 @@ def drain(m: Any) -> list[Any]:
     while (msg := m.recv_match(blocking=False)) is not None:
         out.append(msg)
     return out
-
-
-def set_param(m: Any, name: str, value: float) -> None:
-    m.param_set_send(name, value)
-    pv = recv(m, "PARAM_VALUE", 2.0, lambda p: p.param_id == name)
-    assert pv is not None and pv.param_value == pytest.approx(value)
-
-
-def set_px4_int_param(m: Any, name: str, value: int) -> None:
-    """PX4 carries INT32 parameters byte-wise in the float field (as QGC and MAVSDK send them)."""
-    wire = struct.unpack("<f", struct.pack("<i", value))[0]
-    m.mav.param_set_send(1, 1, name.encode(), wire, M.MAV_PARAM_TYPE_INT32)
-    pv = recv(m, "PARAM_VALUE", 2.0, lambda p: p.param_id == name)
-    assert pv is not None and pv.param_type == M.MAV_PARAM_TYPE_INT32
-    assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == value
 
 
 def test_px4_failsafe_real_time(start_bridge: Callable[..., Bridge]) -> None:

@@ -1,0 +1,67 @@
+"""Lockstep over real sockets: one control sample per command, and the same commands give the same flight."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink import mavutil
+
+from .conftest import Bridge, command, gcs, recv, set_px4_int_param
+
+M = mavutil.mavlink
+
+
+def fly(b: Bridge, samples: int = 300) -> list[tuple[int, float, float, float, float, float, float]]:
+    """Arm, enter OFFBOARD on actuator setpoints, fly a fixed moment sequence under the paper's disturbance."""
+    m = gcs(b.port)
+    set_px4_int_param(m, "SIM_DIST_TYPE", 2)  # paper schedule: 0 / 10 / eq. (30)
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    last = -1
+    out = []
+
+    def send(k: int, moments: tuple[float, float, float]) -> None:
+        nonlocal last
+        m.mav.set_actuator_control_target_send(0, 0, 1, 1, (*moments, 0.5, 0, 0, 0, 0))
+        att: Any = recv(m, "ATTITUDE", 3.0, lambda a: a.time_boot_ms > last)
+        assert att is not None, f"no ATTITUDE answered setpoint {k}"
+        last = att.time_boot_ms
+        out.append((att.time_boot_ms, att.roll, att.pitch, att.yaw, att.rollspeed, att.pitchspeed, att.yawspeed))
+
+    for k in range(10):
+        send(k, (0.0, 0.0, 0.0))
+    assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == 0
+    for k in range(samples):
+        s = 0.8 * math.sin(0.02 * k)
+        send(k, (s, -0.5 * s, 0.1 * math.cos(0.03 * k)))
+    return out
+
+
+def test_same_commands_same_flight(start_bridge: Callable[..., Bridge]) -> None:
+    a = fly(start_bridge("--flavour", "px4", "--lockstep"))
+    b = fly(start_bridge("--flavour", "px4", "--lockstep"))
+    assert a == b  # bit-for-bit: no wall-clock input reaches the plant
+    # one control sample (SIM_LOCKSTEP_DT = 1 ms) per command, no more, no less
+    t = [row[0] for row in a]
+    assert all(t2 - t1 == 1 for t1, t2 in itertools.pairwise(t)), t
+    # and the plant really flew: the commanded roll moment moved it
+    assert max(abs(row[1]) for row in a) > math.radians(0.5)
+
+
+def test_explicit_step_and_lockstep_dt(start_bridge: Callable[..., Bridge]) -> None:
+    b = start_bridge("--flavour", "ardupilot", "--lockstep")
+    m = gcs(b.port)
+    m.param_set_send("SIM_LOCKSTEP_DT", 0.004)
+    assert recv(m, "PARAM_VALUE", 2.0, lambda p: p.param_id == "SIM_LOCKSTEP_DT") is not None
+    a0 = recv(m, "ATTITUDE", 2.0)  # idle: the current state is repeated so a controller can start
+    assert a0 is not None
+    assert command(m, M.MAV_CMD_USER_1, 250) == 0  # 250 samples of 4 ms
+    a1 = recv(m, "ATTITUDE", 2.0, lambda a: a.time_boot_ms > a0.time_boot_ms)
+    assert a1 is not None and a1.time_boot_ms - a0.time_boot_ms == 1000
+
+
+def test_explicit_step_is_refused_in_real_time(start_bridge: Callable[..., Bridge]) -> None:
+    m = gcs(start_bridge("--flavour", "px4").port)
+    assert command(m, M.MAV_CMD_USER_1, 10) == M.MAV_RESULT_DENIED
