@@ -178,7 +178,7 @@ class SimBridge:
         loop = asyncio.get_running_loop()
         t0 = loop.time()
         sim0 = self.now
-        last_report = t0
+        last_report = -math.inf  # the first overrun is reported at once, then at most every 5 s
         while True:
             ts = self.ts
             target = int((loop.time() - t0) / ts)
