@@ -459,6 +459,7 @@ class SimBridge:
         name = param_id_str(msg.param_id)
         if name not in self.params:
             self._warn_once("pset:" + name, f"Param set: unknown parameter {name}")
+            self._param_error(link, msg, name, -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST)
             return
         try:
             value = self.params.decode_set(name, float(msg.param_value), int(msg.param_type))
@@ -466,9 +467,19 @@ class SimBridge:
         except ParamError as exc:
             self._statustext(M.MAV_SEVERITY_WARNING, f"Param rejected: {exc}"[:50])
             log.warning("param set refused: %s", exc)
+            self._param_error(link, msg, name, self.params.index_of(name), M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
         # answer every PARAM_SET, also a refused one (unchanged value), on every link
         self.broadcast(self.params.param_value_msg(name))
         self._flush_events()
+
+    def _param_error(self, link: Link, msg: MAVLinkMessage, name: str, index: int, error: int) -> None:
+        """ArduPilot (4.6+) also says why a set failed with PARAM_ERROR (#345); PX4 does not."""
+        if self.flavour.name == "ardupilot":
+            link.send(
+                M.MAVLink_param_error_message(
+                    msg.get_srcSystem(), msg.get_srcComponent(), name.encode("ascii", "replace"), index, error
+                )
+            )
 
     def _param_changed(self, name: str, value: float) -> None:
         log.info("param %s = %g", name, value)

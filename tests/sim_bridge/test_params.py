@@ -71,9 +71,17 @@ def test_mavparm_round_trip_and_refusals(start_bridge: Callable[..., Bridge]) ->
         pv = [x for x in got if x.get_type() == "PARAM_VALUE" and x.param_id == "SIM_DIST_SCALE"]
         assert pv and pv[0].param_value == 0.5
         assert any(x.get_type() == "STATUSTEXT" and "Param rejected" in x.text for x in got)
-    # an integer parameter with a fractional value is refused too
+    # an integer parameter with a fractional value is refused too, and ArduPilot says why in PARAM_ERROR
     m.param_set_send("GUID_OPTIONS", 2.5, M.MAV_PARAM_TYPE_INT32)
-    assert recv(m, "PARAM_VALUE", 2.0, lambda p: p.param_id == "GUID_OPTIONS").param_value == 0.0
+    got = recv_until(m, ["PARAM_VALUE", "PARAM_ERROR"], lambda ms: len(ms) >= 2)
+    pv = [x for x in got if x.get_type() == "PARAM_VALUE" and x.param_id == "GUID_OPTIONS"]
+    err = [x for x in got if x.get_type() == "PARAM_ERROR"]
+    assert pv and pv[0].param_value == 0.0
+    assert err and err[0].param_id == "GUID_OPTIONS" and err[0].error == M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE
+    assert err[0].target_system == 255 and err[0].param_index == pv[0].param_index
+    m.param_set_send("NO_SUCH_PARAM", 1.0)
+    err2 = recv(m, "PARAM_ERROR", 2.0)
+    assert err2 is not None and err2.param_id == "NO_SUCH_PARAM" and err2.error == M.MAV_PARAM_ERROR_DOES_NOT_EXIST
 
 
 def test_px4_integer_set_is_decoded_bytewise(start_bridge: Callable[..., Bridge]) -> None:
