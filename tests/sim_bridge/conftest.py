@@ -151,3 +151,25 @@ def set_px4_int_param(m: Any, name: str, value: int) -> None:
     pv = recv(m, "PARAM_VALUE", 2.0, lambda p: p.param_id == name)
     assert pv is not None and pv.param_type == mavutil.mavlink.MAV_PARAM_TYPE_INT32
     assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == value
+
+
+def run_mavproxy(port: int, workdir: Path, commands: list[tuple[str, float]], modules: str = "param") -> str:
+    """Run MAVProxy headless on ``udpin:127.0.0.1:port``, type ``commands`` (each then waiting), return its output."""
+    proc = subprocess.Popen(
+        ["mavproxy.py", f"--master=udpin:127.0.0.1:{port}", f"--default-modules={modules}",
+         f"--state-basedir={workdir}"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=workdir,
+    )
+    assert proc.stdin is not None
+    try:
+        time.sleep(3.0)
+        for cmd, wait in [("set param_ftp 0", 0.2), *commands, ("exit", 0.0)]:
+            proc.stdin.write(cmd + "\n")
+            proc.stdin.flush()
+            time.sleep(wait)
+        out, _ = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return out

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import struct
-import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -13,7 +12,7 @@ from typing import Any
 import pytest
 from pymavlink import mavparm, mavutil
 
-from .conftest import Bridge, gcs, recv, recv_until
+from .conftest import Bridge, gcs, recv, recv_until, run_mavproxy
 
 M = mavutil.mavlink
 
@@ -96,32 +95,16 @@ def test_px4_integer_set_is_decoded_bytewise(start_bridge: Callable[..., Bridge]
 
 def test_mavproxy_lists_and_sets(start_bridge: Callable[..., Bridge], tmp_path: Path) -> None:
     b = start_bridge("--flavour", "px4")
-    proc = subprocess.Popen(
-        ["mavproxy.py", f"--master=udpin:127.0.0.1:{b.port}", "--default-modules=param",
-         f"--state-basedir={tmp_path}"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=tmp_path,
+    out = run_mavproxy(
+        b.port,
+        tmp_path,
+        [
+            ("param fetch", 3.0),
+            ("param set SIM_DIST_SCALE 0.25", 1.5),
+            ("param set COM_OBL_RC_ACT 4", 1.5),
+            ("param show COM_OBL_RC_ACT", 0.5),
+        ],
     )
-    assert proc.stdin is not None
-
-    def send(cmd: str, wait: float) -> None:
-        assert proc.stdin is not None
-        proc.stdin.write(cmd + "\n")
-        proc.stdin.flush()
-        time.sleep(wait)
-
-    try:
-        time.sleep(3.0)
-        send("set param_ftp 0", 0.2)
-        send("param fetch", 3.0)
-        send("param set SIM_DIST_SCALE 0.25", 1.5)
-        send("param set COM_OBL_RC_ACT 4", 1.5)
-        send("param show COM_OBL_RC_ACT", 0.5)
-        send("exit", 0.0)
-        out, _ = proc.communicate(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
     assert "Received 32 parameters" in out
     assert "COM_OBL_RC_ACT   4" in out
     saved = (tmp_path / "mav.parm").read_text()
