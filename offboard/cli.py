@@ -57,6 +57,27 @@ def _positive_int(text: str) -> int:
     return n
 
 
+def _add_experiment_args(p: argparse.ArgumentParser, plot_dir: str) -> None:
+    """Options shared by `simulate` and `loopback`: the design, the scenario, the report."""
+    p.add_argument("--params", default="paper", help="parameter file or shipped set name (default: paper)")
+    p.add_argument("--json", action="store_true", help="print the report as one JSON object on stdout")
+    p.add_argument("--ts", type=_positive_float, help="sampling time in s (the design is re-discretized)")
+    p.add_argument("--knowledge", type=_positive_float, help="controller's fraction of the true parameters")
+    p.add_argument("--saturation", type=_saturation, help="per-channel limit in N (N·m for yaw); 0 = none")
+    p.add_argument("--disturbance", choices=["paper", "zero", "constant", "file"])
+    p.add_argument("--disturbance-value", type=_finite_float, help="value of a constant disturbance (from 5 s)")
+    p.add_argument("--disturbance-file", type=Path, help="CSV t_s,roll,pitch,yaw (implies --disturbance file)")
+    p.add_argument("--disturbance-unit", choices=["torque", "acceleration", "channel"])
+    p.add_argument("--disturbance-scale", type=_finite_float, help="multiply the disturbance profile")
+    p.add_argument("--initial-deg", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"))
+    p.add_argument("--initial-rate-deg-s", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"))
+    p.add_argument("--duration", type=_positive_float, help="simulated seconds (default 20)")
+    p.add_argument("--variants", default="ndo,no_ndo,full_info", help="comma-separated subset")
+    p.add_argument("--plot-dir", type=Path, default=Path(plot_dir), help="where the PNGs go")
+    p.add_argument("--no-plots", action="store_true", help="do not write figures")
+    p.add_argument("--fail-on-divergence", action="store_true", help=f"exit {EXIT_DIVERGED} if a run diverged")
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="offboard",
@@ -65,30 +86,29 @@ def _build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     sim = sub.add_parser("simulate", help="run the paper's Sec. VI experiment offline (three variants)")
-    sim.add_argument("--params", default="paper", help="parameter file or shipped set name (default: paper)")
-    sim.add_argument("--json", action="store_true", help="print the report as one JSON object on stdout")
-    sim.add_argument("--ts", type=_positive_float, help="sampling time in s (the design is re-discretized)")
-    sim.add_argument("--knowledge", type=_positive_float, help="controller's fraction of the true parameters")
-    sim.add_argument("--saturation", type=_saturation, help="per-channel limit in N (N·m for yaw); 0 = none")
-    sim.add_argument("--disturbance", choices=["paper", "zero", "constant", "file"])
-    sim.add_argument("--disturbance-value", type=_finite_float, help="value of a constant disturbance (from 5 s)")
-    sim.add_argument("--disturbance-file", type=Path, help="CSV t_s,roll,pitch,yaw (implies --disturbance file)")
-    sim.add_argument("--disturbance-unit", choices=["torque", "acceleration", "channel"])
-    sim.add_argument("--disturbance-scale", type=_finite_float, help="multiply the disturbance profile")
-    sim.add_argument("--initial-deg", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"))
-    sim.add_argument("--initial-rate-deg-s", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"))
-    sim.add_argument("--duration", type=_positive_float, help="simulated seconds (default 20)")
+    _add_experiment_args(sim, plot_dir="simulate-out")
     sim.add_argument("--substeps", type=_positive_int, help="RK4 steps per control sample")
-    sim.add_argument("--variants", default="ndo,no_ndo,full_info", help="comma-separated subset")
-    sim.add_argument("--plot-dir", type=Path, default=Path("simulate-out"), help="where the PNGs go")
-    sim.add_argument("--no-plots", action="store_true", help="do not write figures")
     sim.add_argument("--workers", type=_positive_int, help="processes for the variants (default: up to 3)")
     sim.add_argument(
         "--capacity",
         action="store_true",
         help="also find the largest scale of the disturbance profile the NDO variant rejects",
     )
-    sim.add_argument("--fail-on-divergence", action="store_true", help=f"exit {EXIT_DIVERGED} if a run diverged")
+
+    loop = sub.add_parser(
+        "loopback",
+        help="run the Sec. VI experiment over MAVLink against the bundled plant (sim-bridge, lockstep)",
+    )
+    _add_experiment_args(loop, plot_dir="loopback-out")
+    loop.add_argument("--flavour", choices=["px4", "ardupilot"], default="px4", help="autopilot sim-bridge imitates")
+    loop.add_argument(
+        "--connect",
+        metavar="URL",
+        help="use a sim-bridge already running with --lockstep (e.g. udpin:127.0.0.1:14540) instead of starting one",
+    )
+    loop.add_argument(
+        "--compare-offline", action="store_true", help="also run offline and report the largest angle differences"
+    )
 
     bench = sub.add_parser("bench", help="benchmarks: controller step time, simulation speed")
     bench.add_argument("what", choices=["step", "sim"])
@@ -122,7 +142,7 @@ def _scenario_from_args(args: argparse.Namespace) -> tuple[Any, Any]:
         "disturbance_unit": args.disturbance_unit,
         "disturbance_scale": args.disturbance_scale,
         "duration_s": args.duration,
-        "substeps": args.substeps,
+        "substeps": getattr(args, "substeps", None),
     }
     if args.saturation is not None:
         changes["saturation"] = (args.saturation,) * 3
@@ -190,22 +210,46 @@ def _print_table(report: dict[str, Any], out: Any) -> None:
         print(f"\nDIVERGED: {name}: {why}", file=out)
 
 
+def _variants(args: argparse.Namespace) -> list[str]:
+    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
+    bad = [v for v in variants if v not in ("ndo", "no_ndo", "full_info")]
+    if bad or not variants:
+        raise ControlError(f"--variants: unknown variant(s) {', '.join(bad) or '(none)'}; use ndo,no_ndo,full_info")
+    return variants
+
+
+def _progress_bar(total: int, desc: str) -> Any:
+    """A tqdm bar on an interactive stderr for long runs, else None."""
+    if not (sys.stderr.isatty() and total > 20000):
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="sample", desc=desc, file=sys.stderr, leave=False)
+
+
+def _emit(report: dict[str, Any], args: argparse.Namespace, command: str) -> int:
+    if args.json:
+        json.dump(report, sys.stdout, allow_nan=False)
+        sys.stdout.write("\n")
+    else:
+        _print_table(report, sys.stdout)
+        if "figures" in report:
+            print(f"\nfigures: {', '.join(report['figures'])}")
+    for name, why in report["diverged"].items():
+        print(f"offboard {command}: {name} diverged: {why}", file=sys.stderr)
+    if args.fail_on_divergence and report["diverged"]:
+        return EXIT_DIVERGED
+    return EXIT_OK
+
+
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from offboard.sim.capacity import disturbance_capacity
     from offboard.sim.experiment import run_experiment
 
     pset, sc = _scenario_from_args(args)
-    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
-    bad = [v for v in variants if v not in ("ndo", "no_ndo", "full_info")]
-    if bad or not variants:
-        raise ControlError(f"--variants: unknown variant(s) {', '.join(bad) or '(none)'}; use ndo,no_ndo,full_info")
+    variants = _variants(args)
     workers = args.workers or min(3, os.cpu_count() or 1)
-    total = sc.n_samples * len(variants)
-    bar = None
-    if sys.stderr.isatty() and total > 20000:
-        from tqdm import tqdm
-
-        bar = tqdm(total=total, unit="sample", desc="simulate", file=sys.stderr, leave=False)
+    bar = _progress_bar(sc.n_samples * len(variants), "simulate")
     try:
         result = run_experiment(pset, sc, variants, progress=bar.update if bar else None, workers=workers)
     finally:
@@ -219,18 +263,52 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         paths = write_figures(result, args.plot_dir)
         report["figures"] = [str(p) for p in paths]
-    if args.json:
-        json.dump(report, sys.stdout, allow_nan=False)
-        sys.stdout.write("\n")
-    else:
-        _print_table(report, sys.stdout)
-        if not args.no_plots:
-            print(f"\nfigures: {', '.join(report['figures'])}")
-    for name, why in report["diverged"].items():
-        print(f"offboard simulate: {name} diverged: {why}", file=sys.stderr)
-    if args.fail_on_divergence and report["diverged"]:
-        return EXIT_DIVERGED
-    return EXIT_OK
+    return _emit(report, args, "simulate")
+
+
+def _cmd_loopback(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from offboard.service.loopback import run_loopback
+    from offboard.sim.experiment import run_experiment
+
+    pset, sc = _scenario_from_args(args)
+    variants = _variants(args)
+    bar = _progress_bar(sc.n_samples * len(variants), "loopback")
+    try:
+        result, stats = run_loopback(
+            pset, sc, variants, flavour=args.flavour, connect=args.connect, progress=bar.update if bar else None
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    report = result.report()
+    report["loopback"] = {
+        "transport": "MAVLink 2 over UDP on 127.0.0.1: ATTITUDE in, SET_ACTUATOR_CONTROL_TARGET out",
+        "plant": args.connect or f"sim-bridge --lockstep --flavour {args.flavour} (started for this run)",
+        "variants": {
+            v: {"samples": s.samples, "resent": s.resent, "invalid_samples": s.invalid_samples,
+                "wall_s": s.wall_s, "samples_per_wall_s": s.samples / s.wall_s if s.wall_s > 0 else None}
+            for v, s in stats.items()
+        },
+    }
+    if args.compare_offline:
+        offline = run_experiment(pset, sc, variants, workers=min(3, os.cpu_count() or 1))
+        diff: dict[str, dict[str, float]] = {}
+        for v, tr in result.traces.items():
+            ref = offline.traces[v]
+            n = min(len(tr.t_s), len(ref.t_s))
+            d = np.degrees(np.abs(tr.euler_rad[:n] - ref.euler_rad[:n])).max(axis=0) if n else [math.nan] * 3
+            diff[v] = {ax: float(x) for ax, x in zip(("roll", "pitch", "yaw"), d, strict=True)}
+        report["loopback"]["max_abs_angle_diff_vs_offline_deg"] = diff
+    if not args.no_plots:
+        from offboard.sim.plots import write_figures
+
+        report["figures"] = [str(p) for p in write_figures(result, args.plot_dir)]
+    if not args.json and args.compare_offline:
+        for v, d in report["loopback"]["max_abs_angle_diff_vs_offline_deg"].items():
+            print(f"loopback vs offline, {v}: max |Δangle| " + ", ".join(f"{a} {x:.3g}°" for a, x in d.items()))
+    return _emit(report, args, "loopback")
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -262,6 +340,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "simulate":
             return _cmd_simulate(args)
+        if args.command == "loopback":
+            return _cmd_loopback(args)
         if args.command == "bench":
             return _cmd_bench(args)
         return _cmd_design(args)

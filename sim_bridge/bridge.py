@@ -363,9 +363,10 @@ class SimBridge:
             if not self.config.lockstep:
                 result = DENIED
             else:
-                n = int(p[0]) if finite(0) and 1 <= p[0] <= 100000 else 1
+                n = int(p[0]) if finite(0) and 0 <= p[0] <= 100000 else 1
                 self._ack(link, msg, cmd, ACCEPTED)
-                self.lockstep_advance(n)
+                if n > 0:  # param1 = 0: a probe ("are you in lockstep?"), no step
+                    self.lockstep_advance(n)
                 return
         self._ack(link, msg, cmd, result)
         for m in follow_up:

@@ -20,7 +20,7 @@ from typing import Literal
 
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 
-__all__ = ["Flavour", "ParamError", "ParamSpec", "ParamTable"]
+__all__ = ["Flavour", "ParamError", "ParamSpec", "ParamTable", "decode_param_value", "encode_param_value"]
 
 Flavour = Literal["px4", "ardupilot"]
 Kind = Literal["float", "int32", "uint8"]
@@ -32,8 +32,31 @@ _WIRE_TYPE = {
 }
 
 
+_SIGNED_INT_TYPES = (mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_INT32)
+_UNSIGNED_INT_TYPES = (mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_UINT32)
+
+
 class ParamError(ValueError):
     """A parameter set was refused; the message says why."""
+
+
+def encode_param_value(flavour: Flavour, value: float, param_type: int) -> float:
+    """The float that carries ``value`` of ``param_type`` in PARAM_VALUE / PARAM_SET for this flavour."""
+    if param_type in _SIGNED_INT_TYPES or param_type in _UNSIGNED_INT_TYPES:
+        if flavour == "px4":
+            fmt = "<i" if param_type in _SIGNED_INT_TYPES else "<I"
+            return float(struct.unpack("<f", struct.pack(fmt, int(value)))[0])
+        return float(int(value))
+    return float(value)
+
+
+def decode_param_value(flavour: Flavour, wire: float, param_type: int) -> float:
+    """Inverse of :func:`encode_param_value`: what a PARAM_VALUE / PARAM_SET float means."""
+    if flavour == "px4" and (param_type in _SIGNED_INT_TYPES or param_type in _UNSIGNED_INT_TYPES):
+        raw = struct.pack("<f", wire)  # the bits are the integer (even if they read as NaN/inf)
+        fmt = "<i" if param_type in _SIGNED_INT_TYPES else "<I"
+        return float(struct.unpack(fmt, raw)[0])
+    return float(wire)
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,14 +150,8 @@ class ParamTable:
     def wire_value(self, name: str) -> tuple[float, int]:
         """(param_value, param_type) as this flavour puts them in PARAM_VALUE."""
         spec = self._specs[name]
-        v = self._values[name]
-        wire_type = _WIRE_TYPE[spec.kind]
-        if spec.kind == "float":
-            return v, wire_type
-        if self.flavour == "px4":
-            fmt = "<i" if spec.kind == "int32" else "<I"
-            return struct.unpack("<f", struct.pack(fmt, int(v)))[0], wire_type
-        return float(int(v)), wire_type
+        wire_type = int(_WIRE_TYPE[spec.kind])
+        return encode_param_value(self.flavour, self._values[name], wire_type), wire_type
 
     def decode_set(self, name: str, param_value: float, param_type: int) -> float:
         """The value a PARAM_SET means, given the flavour's integer encoding and its param_type."""
@@ -143,12 +160,7 @@ class ParamTable:
             raise ParamError(f"unknown parameter {name}")
         if param_type == mavlink.MAV_PARAM_TYPE_REAL32 or spec.kind == "float":
             return float(param_value)
-        if self.flavour == "px4":
-            raw = struct.pack("<f", param_value)  # the bits are the integer (even if they read as NaN/inf)
-            if param_type in (mavlink.MAV_PARAM_TYPE_INT32, mavlink.MAV_PARAM_TYPE_INT16, mavlink.MAV_PARAM_TYPE_INT8):
-                return float(struct.unpack("<i", raw)[0])
-            return float(struct.unpack("<I", raw)[0])
-        return float(param_value)
+        return decode_param_value(self.flavour, param_value, param_type)
 
     def param_value_msg(self, name: str) -> MAVLinkMessage:
         value, wire_type = self.wire_value(name)

@@ -56,8 +56,8 @@ def parse_url(url: str) -> LinkUrl:
         port = int(port_s)
     except ValueError:
         raise ValueError(f"connection {url!r}: port {port_s!r} is not a number") from None
-    if not 0 < port < 65536:
-        raise ValueError(f"connection {url!r}: port {port} out of range")
+    if not 0 <= port < 65536 or (port == 0 and scheme not in ("udpin", "tcpin")):
+        raise ValueError(f"connection {url!r}: port {port} out of range (0 = any free port, for udpin/tcpin only)")
     if not host:
         raise ValueError(f"connection {url!r}: empty host")
     return LinkUrl(scheme, host, port)  # type: ignore[arg-type]

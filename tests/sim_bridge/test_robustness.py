@@ -110,7 +110,10 @@ def test_non_finite_and_absurd_inputs_are_refused_in_flight(start_bridge: Callab
         m.mav.set_attitude_target_send(0, 1, 1, 7, q, *rates, thrust)
         recv(m, "ATTITUDE", 2.0)
     for _ in range(200):  # body rates NaN then 1e30 rad/s: the rate setpoint is clamped to SIM_RATE_MAX
+        # each setpoint is one lockstep step answered by one ATTITUDE: wait for it (an unpaced burst
+        # would overflow the bridge's UDP receive buffer and drop what follows — that is UDP)
         m.mav.set_attitude_target_send(0, 1, 1, 128, (1, 0, 0, 0), NAN, 0, 0, 0.5)
+        recv(m, "ATTITUDE", 2.0)
         m.mav.set_attitude_target_send(0, 1, 1, 128, (1, 0, 0, 0), 1e30, -1e30, 1e30, 1e30)
         att = recv(m, "ATTITUDE", 2.0)
     assert att is not None

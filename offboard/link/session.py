@@ -1,0 +1,241 @@
+"""The client half of a MAVLink link to one autopilot: heartbeats, commands, parameters, subscriptions.
+
+An :class:`AutopilotSession` is what the offboard service (and the loopback experiment) holds
+instead of a bare socket. Behaviour follows what real autopilots need from a companion
+(shared/design/notes.md §2):
+
+* it sends its own HEARTBEAT at 1 Hz (a companion: MAV_TYPE_ONBOARD_CONTROLLER, compid 191);
+* it learns the flavour (PX4 / ArduPilot) from the autopilot's HEARTBEAT, and with it the
+  integer parameter encoding;
+* commands are retried like MAVSDK does (an ACK may be lost on UDP); a mode change is
+  confirmed from HEARTBEAT, never from the ACK alone (PX4 SITL ACKs OFFBOARD it then refuses);
+* a parameter set counts only when a PARAM_VALUE with the new value comes back.
+
+Messages from anyone but the target autopilot are ignored here (the routing is the
+autopilot's job).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import math
+from collections.abc import Callable
+from typing import Any
+
+from pymavlink import mavutil
+
+from offboard.link.mavlink import Codec, MAVLinkMessage, mavlink
+from offboard.link.params import Flavour, decode_param_value, encode_param_value, param_id_str
+from offboard.link.transport import Link, parse_url
+
+__all__ = ["AutopilotSession", "CommandRejectedError", "LinkTimeoutError", "ParamRefusedError"]
+
+log = logging.getLogger(__name__)
+
+MAV_COMP_ID_ONBOARD_COMPUTER = 191
+Listener = Callable[[MAVLinkMessage], None]
+
+
+class LinkTimeoutError(TimeoutError):
+    """The autopilot did not answer in time."""
+
+
+class CommandRejectedError(RuntimeError):
+    """A command was answered with something other than ACCEPTED."""
+
+    def __init__(self, command: int, result: int) -> None:
+        names = mavlink.enums["MAV_RESULT"]
+        super().__init__(f"command {command} answered {names[result].name if result in names else result}")
+        self.command = command
+        self.result = result
+
+
+class ParamRefusedError(ValueError):
+    """The autopilot answered a PARAM_SET with a value other than the one asked for."""
+
+
+class AutopilotSession:
+    def __init__(
+        self,
+        url: str,
+        *,
+        sysid: int = 1,
+        compid: int = MAV_COMP_ID_ONBOARD_COMPUTER,
+        target: tuple[int, int] = (1, 1),
+    ) -> None:
+        self.link = Link(parse_url(url), Codec(sysid, compid), self._on_message)
+        self.target = target
+        self.heartbeat: MAVLinkMessage | None = None
+        self._heartbeat_event = asyncio.Event()
+        self._acks: dict[int, asyncio.Future[int]] = {}
+        self._params: dict[str, list[asyncio.Future[MAVLinkMessage]]] = {}
+        self._param_types: dict[str, int] = {}
+        self._listeners: dict[str, list[Listener]] = {}
+        self._hb_task: asyncio.Task[None] | None = None
+
+    # -- lifecycle ---------------------------------------------------------------------------
+    async def open(self) -> None:
+        await self.link.open()
+        self._hb_task = asyncio.create_task(self._heartbeat_loop())
+
+    async def close(self) -> None:
+        if self._hb_task is not None:
+            self._hb_task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._hb_task
+        await self.link.close()
+
+    async def __aenter__(self) -> AutopilotSession:
+        await self.open()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.close()
+
+    async def _heartbeat_loop(self) -> None:
+        msg = mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
+        )
+        while True:
+            self.link.send(msg)
+            await asyncio.sleep(1.0)
+
+    # -- what we know of the autopilot -------------------------------------------------------
+    @property
+    def flavour(self) -> Flavour | None:
+        hb = self.heartbeat
+        if hb is None:
+            return None
+        return "px4" if hb.autopilot == mavlink.MAV_AUTOPILOT_PX4 else "ardupilot"
+
+    @property
+    def mode(self) -> str | None:
+        """The flight mode as pymavlink's mavutil names it (``OFFBOARD``, ``GUIDED``, …)."""
+        return None if self.heartbeat is None else str(mavutil.mode_string_v10(self.heartbeat))
+
+    @property
+    def armed(self) -> bool:
+        hb = self.heartbeat
+        return hb is not None and bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    async def wait_heartbeat(self, timeout: float = 10.0) -> MAVLinkMessage:
+        try:
+            await asyncio.wait_for(self._heartbeat_event.wait(), timeout)
+        except TimeoutError:
+            raise LinkTimeoutError(f"no HEARTBEAT from {self.target} on {self.link.url} within {timeout:g} s") from None
+        assert self.heartbeat is not None
+        return self.heartbeat
+
+    async def wait_until(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        """Wait until ``predicate()`` holds, re-checked on every HEARTBEAT."""
+        deadline = asyncio.get_running_loop().time() + timeout
+        while not predicate():
+            left = deadline - asyncio.get_running_loop().time()
+            if left <= 0:
+                raise LinkTimeoutError(f"timed out after {timeout:g} s waiting for {what} (mode {self.mode})")
+            self._heartbeat_event.clear()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._heartbeat_event.wait(), min(left, 1.5))
+
+    # -- subscriptions -----------------------------------------------------------------------
+    def subscribe(self, mtype: str, fn: Listener) -> Callable[[], None]:
+        """Call ``fn(msg)`` for every ``mtype`` message from the target; returns the unsubscriber."""
+        self._listeners.setdefault(mtype, []).append(fn)
+        return lambda: self._listeners.get(mtype, []).remove(fn)
+
+    def send(self, msg: MAVLinkMessage) -> None:
+        self.link.send(msg)
+
+    # -- commands ----------------------------------------------------------------------------
+    async def command(self, command: int, *params: float, timeout: float = 1.0, retries: int = 3) -> int:
+        """COMMAND_LONG to the target; the MAV_RESULT of its ACK (retried like MAVSDK does)."""
+        p = [float(x) for x in params] + [0.0] * (7 - len(params))
+        if len(p) != 7 or not all(math.isfinite(x) for x in p):
+            raise ValueError(f"command {command}: need up to 7 finite parameters, got {params!r}")
+        for attempt in range(retries):
+            fut: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+            self._acks[command] = fut
+            self.link.send(mavlink.MAVLink_command_long_message(*self.target, command, attempt, *p))
+            try:
+                return await asyncio.wait_for(fut, timeout)
+            except TimeoutError:
+                continue
+            finally:
+                self._acks.pop(command, None)
+        raise LinkTimeoutError(f"no COMMAND_ACK for command {command} after {retries} tries")
+
+    async def command_ok(self, command: int, *params: float, timeout: float = 1.0) -> None:
+        result = await self.command(command, *params, timeout=timeout)
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            raise CommandRejectedError(command, result)
+
+    # -- parameters --------------------------------------------------------------------------
+    async def _param_request(self, name: str, send: Callable[[], None], timeout: float, retries: int) -> Any:
+        for _ in range(retries):
+            fut: asyncio.Future[MAVLinkMessage] = asyncio.get_running_loop().create_future()
+            self._params.setdefault(name, []).append(fut)
+            send()
+            try:
+                return await asyncio.wait_for(fut, timeout)
+            except TimeoutError:
+                continue
+            finally:
+                waiters = self._params.get(name, [])
+                if fut in waiters:
+                    waiters.remove(fut)
+        raise LinkTimeoutError(f"no PARAM_VALUE for {name} after {retries} tries")
+
+    def _decoded(self, pv: MAVLinkMessage) -> float:
+        return decode_param_value(self.flavour or "px4", float(pv.param_value), int(pv.param_type))
+
+    async def get_param(self, name: str, timeout: float = 1.0, retries: int = 3) -> float:
+        """Read one parameter by name; integers decoded by the flavour's encoding."""
+        pv = await self._param_request(
+            name,
+            lambda: self.link.send(mavlink.MAVLink_param_request_read_message(*self.target, name.encode(), -1)),
+            timeout,
+            retries,
+        )
+        return self._decoded(pv)
+
+    async def set_param(self, name: str, value: float, timeout: float = 1.0, retries: int = 3) -> float:
+        """Set a parameter and confirm it from the PARAM_VALUE answer; raise ParamRefusedError if refused."""
+        if not math.isfinite(value):
+            raise ValueError(f"{name}: {value!r} is not a finite number")
+        if name not in self._param_types:
+            await self.get_param(name, timeout, retries)
+        ptype = self._param_types[name]
+        wire = encode_param_value(self.flavour or "px4", value, ptype)
+        pv = await self._param_request(
+            name,
+            lambda: self.link.send(mavlink.MAVLink_param_set_message(*self.target, name.encode(), wire, ptype)),
+            timeout,
+            retries,
+        )
+        got = self._decoded(pv)
+        if not math.isclose(got, value, rel_tol=1e-6, abs_tol=1e-9):
+            raise ParamRefusedError(f"{name}: asked for {value:g}, the autopilot kept {got:g}")
+        return got
+
+    # -- receiving ---------------------------------------------------------------------------
+    def _on_message(self, link: Link, msg: MAVLinkMessage) -> None:
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
+            return
+        mtype = msg.get_type()
+        if mtype == "HEARTBEAT":
+            self.heartbeat = msg
+            self._heartbeat_event.set()
+        elif mtype == "COMMAND_ACK":
+            fut = self._acks.get(int(msg.command))
+            if fut is not None and not fut.done():
+                fut.set_result(int(msg.result))
+        elif mtype == "PARAM_VALUE":
+            name = param_id_str(msg.param_id)
+            self._param_types[name] = int(msg.param_type)
+            for fut in self._params.pop(name, []):
+                if not fut.done():
+                    fut.set_result(msg)
+        for fn in self._listeners.get(mtype, ()):
+            fn(msg)

@@ -1,0 +1,315 @@
+"""The paper's Sec. VI experiment in loopback: the controller flies the bundled plant over MAVLink.
+
+The same three variants as ``offboard simulate``, but every sample crosses real UDP sockets on
+127.0.0.1 as MAVLink 2 bytes: sim-bridge (``--lockstep``, PX4- or ArduPilot-like) sends
+ATTITUDE, the controller answers with SET_ACTUATOR_CONTROL_TARGET, the plant advances one
+sample. Everything the run depends on is set over MAVLink parameters (vehicle, limits,
+initial state, disturbance, sampling time), so it also runs against a bridge started by hand
+(``connect``). Per variant: disarm, reset the plant, stream setpoints, enter OFFBOARD / GUIDED
+(confirmed from HEARTBEAT), arm — the disturbance clock starts at arming, the offline run's t = 0.
+
+What differs from the offline run, on purpose (it is what a real link has): float32 fields,
+body rates converted back to Euler rates (eq. 1), and no Ω_r (MAVLink does not carry it, so
+the controller's gyroscopic term uses Ω_r = 0).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import subprocess
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput
+from offboard.control.design import ControllerDesign
+from offboard.control.errors import ControlError
+from offboard.control.model import TorqueModel, Vec3
+from offboard.control.params import ParamSet
+from offboard.link.mavlink import mavlink
+from offboard.link.params import encode_param_value
+from offboard.link.session import AutopilotSession, LinkTimeoutError
+from offboard.service.loop import ControlLoop, LoopResult
+from offboard.service.output import ActuatorOutput
+from offboard.sim.experiment import ExperimentResult
+from offboard.sim.runner import VARIANTS, Trace
+from offboard.sim.scenario import Scenario
+from sim_bridge.disturbance import to_angular_acceleration
+
+__all__ = ["LoopbackError", "LoopbackStats", "run_loopback"]
+
+log = logging.getLogger(__name__)
+
+M = mavlink
+UNSATURATED_U_SCALE = 1e6  # SIM_U_MAX when the scenario has no limit (the largest the plant accepts)
+_DIST_TYPE = {"zero": 0, "paper": 2}
+_DIST_UNIT = {"torque": 0, "acceleration": 1, "channel": 2}
+
+
+class LoopbackError(ControlError):
+    """The loopback run cannot be set up or the plant stopped answering."""
+
+
+@dataclass(frozen=True, slots=True)
+class LoopbackStats:
+    """Per variant: how the link behaved."""
+
+    samples: int
+    resent: int
+    invalid_samples: int
+    wall_s: float
+
+
+def _u_scale(scenario: Scenario) -> float:
+    lim = max(scenario.saturation)
+    return UNSATURATED_U_SCALE if math.isinf(lim) else lim
+
+
+def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str) -> list[tuple[str, float]]:
+    v = pset.vehicle
+    if len(set(v.k_trans_n_s_m)) != 1 or len(set(v.k_rot)) != 1:
+        raise LoopbackError("the bundled plant takes one translational and one rotational drag for all axes")
+    if scenario.disturbance not in _DIST_TYPE:
+        raise LoopbackError(
+            f"loopback runs the 'paper' or 'zero' disturbance (got {scenario.disturbance!r}); "
+            "use `offboard simulate` for constant and file profiles"
+        )
+    if scenario.substeps != 2:
+        raise LoopbackError("the bundled plant integrates with 2 RK4 steps per sample (substeps = 2)")
+    ts = scenario.ts_s
+    if not 0.0002 <= ts <= 0.02:
+        raise LoopbackError(f"loopback needs 0.2 ms <= ts <= 20 ms (the plant's SIM_TS range), got {ts:g} s")
+    deg = [math.degrees(x) for x in scenario.initial_euler_rad]
+    if any(r != 0.0 for r in scenario.initial_rate_rad_s):
+        raise LoopbackError("loopback starts the plant at rest (initial rates must be 0)")
+    params = [
+        ("SIM_MASS", v.m_kg),
+        ("SIM_IXX", v.ix_kg_m2),
+        ("SIM_IYY", v.iy_kg_m2),
+        ("SIM_IZZ", v.iz_kg_m2),
+        ("SIM_ARM_LEN", v.l_m),
+        ("SIM_JR", v.jr_kg_m2),
+        ("SIM_B", v.b_lift),
+        ("SIM_D", v.d_drag),
+        ("SIM_KROT", v.k_rot[0]),
+        ("SIM_KTRANS", v.k_trans_n_s_m[0]),
+        ("SIM_U_MAX", _u_scale(scenario)),
+        ("SIM_INNER_HZ", min(500.0, 1.0 / ts)),
+        ("SIM_TS", ts),
+        ("SIM_LOCKSTEP_DT", ts),
+        ("SIM_DIST_TYPE", _DIST_TYPE[scenario.disturbance]),
+        ("SIM_DIST_SCALE", scenario.disturbance_scale),
+        ("SIM_DIST_UNIT", _DIST_UNIT[scenario.disturbance_unit]),
+        ("SIM_DIST_AXES", 7),
+        ("SIM_INIT_ROLL", deg[0]),
+        ("SIM_INIT_PITCH", deg[1]),
+        ("SIM_INIT_YAW", deg[2]),
+        ("SIM_ARM_TILT", 90.0),  # the experiment starts tilted on purpose
+    ]
+    params.append(("COM_OF_LOSS_T", 1.0) if flavour == "px4" else ("GUID_TIMEOUT", 3.0))
+    return params
+
+
+async def _prepare(session: AutopilotSession, params: list[tuple[str, float]]) -> None:
+    for name, value in params:
+        await session.set_param(name, value)
+
+
+async def _reset_plant(session: AutopilotSession) -> None:
+    """Disarm and put the plant back at SIM_INIT_* (SIM_RESET is a trigger: it reads back 0)."""
+    await session.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)  # HEARTBEAT may lag: always ask
+    wire = encode_param_value(session.flavour or "px4", 1, M.MAV_PARAM_TYPE_INT32)
+    session.send(M.MAVLink_param_set_message(*session.target, b"SIM_RESET", wire, M.MAV_PARAM_TYPE_INT32))
+    await session.get_param("SIM_RESET")
+
+
+async def _stream_and_engage(session: AutopilotSession, output: ActuatorOutput, euler0: Vec3) -> None:
+    """Prove life with zero-moment setpoints (the plant is frozen while disarmed), enter the external
+    mode (confirmed from HEARTBEAT), then arm."""
+    got: asyncio.Queue[None] = asyncio.Queue()
+    unsubscribe = session.subscribe("ATTITUDE", lambda m: got.put_nowait(None))
+    try:
+        for _ in range(5):
+            session.send(output.message((0.0, 0.0, 0.0), euler0, 0, session.target))
+            await asyncio.wait_for(got.get(), 2.0)
+    except TimeoutError:
+        raise LoopbackError("the plant does not answer setpoints: is sim-bridge running with --lockstep?") from None
+    finally:
+        unsubscribe()
+    if session.flavour == "px4":
+        await session.command_ok(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
+        want = "OFFBOARD"
+    else:
+        await session.command_ok(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 20)
+        want = "GUIDED_NOGPS"
+    await session.wait_until(lambda: session.mode == want, 5.0, f"mode {want}")
+    await session.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+
+class _Recorder:
+    def __init__(self, ts: float, scenario: Scenario, d_to_accel_believed: Vec3) -> None:
+        self.ts = ts
+        self.profile = scenario.profile()
+        self.inv_t2 = 1.0 / (ts * ts)
+        self.conv = d_to_accel_believed
+        self.rows: list[tuple[float, ...]] = []
+
+    def __call__(self, k: int, meas: AttitudeMeasurement, out: ControlOutput) -> None:
+        t = k * self.ts
+        dh = out.d_hat
+        c = self.conv
+        self.rows.append(
+            (
+                t,
+                *meas.euler_rad,
+                *meas.euler_rate_rad_s,
+                *self.profile(t),
+                dh[0] * self.inv_t2 / c[0],
+                dh[1] * self.inv_t2 / c[1],
+                dh[2] * self.inv_t2 / c[2],
+                *out.u,
+                *out.u_demand,
+                *(float(s) for s in out.saturated),
+            )
+        )
+
+    def trace(self, variant: str, result: LoopResult) -> Trace:
+        a = np.asarray(self.rows, dtype=np.float64).reshape(-1, 22)
+        return Trace(
+            variant=variant,
+            t_s=a[:, 0].copy(),
+            euler_rad=a[:, 1:4].copy(),
+            euler_rate_rad_s=a[:, 4:7].copy(),
+            d_true=a[:, 7:10].copy(),
+            d_hat=a[:, 10:13].copy(),
+            u=a[:, 13:16].copy(),
+            u_demand=a[:, 16:19].copy(),
+            saturated=a[:, 19:22] > 0.5,
+            diverged=result.diverged_at_s is not None,
+            diverged_at_s=result.diverged_at_s,
+            divergence_reason=result.divergence_reason,
+        )
+
+
+async def _fly_variant(
+    session: AutopilotSession,
+    pset: ParamSet,
+    scenario: Scenario,
+    design: ControllerDesign,
+    variant: str,
+    progress: Callable[[int], None] | None,
+) -> tuple[Trace, LoopbackStats]:
+    ts = scenario.ts_s
+    believed = pset.vehicle.scaled(scenario.knowledge_factor)
+    controller = AttitudeController(
+        design,
+        TorqueModel(believed, ts),
+        u_limit=scenario.saturation,
+        d_hat_bound_rad_s2=scenario.d_hat_bound_rad_s2,
+        disturbance=VARIANTS[variant],
+    )
+    output = ActuatorOutput(_u_scale(scenario), hover_thrust=0.5)
+    profile = scenario.profile()
+    conv_true = to_angular_acceleration(scenario.disturbance_unit, pset.vehicle)
+
+    def known(t: float) -> Vec3:
+        d = profile(t)
+        return (d[0] * conv_true[0], d[1] * conv_true[1], d[2] * conv_true[2])
+
+    recorder = _Recorder(ts, scenario, to_angular_acceleration(scenario.disturbance_unit, believed))
+    n = scenario.n_samples
+    report_every = max(1, n // 100)
+
+    def record(k: int, meas: AttitudeMeasurement, out: ControlOutput) -> None:
+        recorder(k, meas, out)
+        if progress is not None and (k + 1) % report_every == 0:
+            progress(report_every)
+
+    await _reset_plant(session)
+    await _stream_and_engage(session, output, scenario.initial_euler_rad)
+    loop = ControlLoop(
+        session,
+        controller,
+        output,
+        samples=n,
+        known_disturbance=known if VARIANTS[variant] == "known" else None,
+        recorder=record,
+        divergence_deg=scenario.divergence_deg,
+        bumpless=pset.bumpless_start,
+    )
+    request = M.MAVLink_command_long_message(
+        *session.target, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_ATTITUDE, 0, 0, 0, 0, 0, 0
+    )
+    t0 = asyncio.get_running_loop().time()
+    try:
+        result = await loop.run(first_attitude=lambda: session.send(request))
+    except TimeoutError as exc:
+        raise LoopbackError(f"{variant}: {exc}") from None
+    wall = asyncio.get_running_loop().time() - t0
+    await session.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    stats = LoopbackStats(result.samples, result.resent, result.invalid_samples, wall)
+    return recorder.trace(variant, result), stats
+
+
+async def _run(
+    pset: ParamSet,
+    scenario: Scenario,
+    variants: Sequence[str],
+    flavour: str,
+    connect: str | None,
+    progress: Callable[[int], None] | None,
+) -> tuple[ExperimentResult, dict[str, LoopbackStats]]:
+    design = pset.design_at(scenario.ts_s)
+    session = AutopilotSession(connect or "udpin:127.0.0.1:0")  # 0: any free port, told to the bridge
+    proc: subprocess.Popen[bytes] | None = None
+    await session.open()
+    try:
+        if connect is None:
+            port = session.link.local_port
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "sim_bridge.cli", "--lockstep", "--flavour", flavour,
+                 "--connect", f"udpout:127.0.0.1:{port}", "--log-level", "WARNING"],
+            )
+        try:
+            await session.wait_heartbeat(15.0)
+        except LinkTimeoutError as exc:
+            raise LoopbackError(str(exc)) from None
+        actual = session.flavour or flavour
+        if await session.command(M.MAV_CMD_USER_1, 0) != M.MAV_RESULT_ACCEPTED:
+            raise LoopbackError("the plant at the other end does not run in lockstep (start sim-bridge --lockstep)")
+        await _prepare(session, _plant_params(pset, scenario, actual))
+        traces: dict[str, Trace] = {}
+        stats: dict[str, LoopbackStats] = {}
+        for v in variants:
+            traces[v], stats[v] = await _fly_variant(session, pset, scenario, design, v, progress)
+        return ExperimentResult(pset=pset, scenario=scenario, design=design, traces=traces), stats
+    finally:
+        await session.close()
+        if proc is not None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
+def run_loopback(
+    pset: ParamSet,
+    scenario: Scenario,
+    variants: Sequence[str] = tuple(VARIANTS),
+    *,
+    flavour: str = "px4",
+    connect: str | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[ExperimentResult, dict[str, LoopbackStats]]:
+    """Run the variants over MAVLink against sim-bridge (spawned in lockstep unless ``connect`` is given)."""
+    for v in variants:
+        if v not in VARIANTS:
+            raise LoopbackError(f"unknown variant {v!r} (choose from {', '.join(VARIANTS)})")
+    _plant_params(pset, scenario, flavour)  # refuse an unsupported scenario before starting anything
+    return asyncio.run(_run(pset, scenario, variants, flavour, connect, progress))

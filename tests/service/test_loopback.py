@@ -1,0 +1,80 @@
+"""The paper's experiment flown over MAVLink against the bundled plant, through `offboard loopback`."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Callable
+from typing import Any
+
+import pytest
+
+from tests.conftest import Bridge
+
+
+def loopback(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "offboard.cli", "loopback", "--json", "--no-plots", *args],
+        check=False, capture_output=True, text=True, timeout=timeout,
+    )
+
+
+def report_of(out: subprocess.CompletedProcess[str]) -> dict[str, Any]:
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout)  # type: ignore[no-any-return]
+
+
+def test_paper_experiment_in_loopback_matches_offline() -> None:
+    """The README's main job: the paper preset, three variants, 20 s at 1 ms, PX4-like bridge."""
+    rep = report_of(loopback("--compare-offline"))
+    assert rep["diverged"] == {}
+    for v, s in rep["loopback"]["variants"].items():
+        assert s["samples"] == 20001 and s["invalid_samples"] == 0, (v, s)
+    # the paper's claim, measured over the wire: NDO well below no-NDO on [8, 20] s (offline: 4.78 / 4.66)
+    ratio = rep["peak_ratio_no_ndo_over_ndo"]
+    assert ratio["roll"] == pytest.approx(4.78, rel=0.01) and ratio["yaw"] == pytest.approx(4.66, rel=0.01)
+    diff = rep["loopback"]["max_abs_angle_diff_vs_offline_deg"]
+    for v in ("ndo", "no_ndo", "full_info"):
+        # roll/pitch differ only through Omega_r (MAVLink has no rotor speeds) during the 1e5 N start;
+        # yaw has no gyroscopic term: float32 on the wire is all that separates it from offline
+        assert diff[v]["roll"] < 0.1 and diff[v]["pitch"] < 0.1, diff
+        assert diff[v]["yaw"] < 1e-4, diff
+    ndo = rep["variants"]["ndo"]["roll"]
+    assert ndo["reject_10pct_after_5s_s"] == pytest.approx(0.089, abs=0.002)
+
+
+def test_flyable_design_at_100_hz_on_ardupilot_flavour() -> None:
+    rep = report_of(loopback("--params", "flyable", "--ts", "0.01", "--flavour", "ardupilot", "--compare-offline"))
+    assert rep["diverged"] == {}
+    assert all(m["u_max_abs"] <= 24.0 + 1e-9 for v in rep["variants"].values() for m in v.values())
+    for v, d in rep["loopback"]["max_abs_angle_diff_vs_offline_deg"].items():
+        assert max(d.values()) < 0.2, (v, d)
+    assert rep["peak_ratio_no_ndo_over_ndo"]["roll"] > 10
+
+
+def test_against_a_bridge_the_user_started(start_bridge: Callable[..., Bridge]) -> None:
+    b = start_bridge("--lockstep", "--flavour", "px4")
+    rep = report_of(loopback("--connect", f"udpin:127.0.0.1:{b.port}", "--params", "flyable", "--ts", "0.02",
+                             "--duration", "10", "--variants", "ndo"))
+    assert list(rep["variants"]) == ["ndo"] and rep["diverged"] == {}
+    assert rep["loopback"]["plant"].startswith("udpin:")
+
+
+def test_a_real_time_bridge_is_refused_with_a_clear_error(start_bridge: Callable[..., Bridge]) -> None:
+    b = start_bridge("--flavour", "px4")
+    out = loopback("--connect", f"udpin:127.0.0.1:{b.port}", "--duration", "1")
+    assert out.returncode == 2 and "lockstep" in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--disturbance", "constant"], "use `offboard simulate`"),
+        (["--ts", "0.05"], "0.2 ms <= ts <= 20 ms"),
+        (["--variants", "ndo,bogus"], "unknown variant"),
+    ],
+)
+def test_unsupported_scenarios_exit_2(args: list[str], message: str) -> None:
+    out = loopback(*args, timeout=60)
+    assert out.returncode == 2 and message in out.stderr, out.stderr
