@@ -88,6 +88,11 @@ def _build_parser() -> argparse.ArgumentParser:
     sim = sub.add_parser("simulate", help="run the paper's Sec. VI experiment offline (three variants)")
     _add_experiment_args(sim, plot_dir="simulate-out")
     sim.add_argument("--substeps", type=_positive_int, help="RK4 steps per control sample")
+    sim.add_argument(
+        "--no-omega-r-feedback",
+        action="store_true",
+        help="the controller's gyroscopic term uses Omega_r = 0 (as over MAVLink, which has no rotor speeds)",
+    )
     sim.add_argument("--workers", type=_positive_int, help="processes for the variants (default: up to 3)")
     sim.add_argument(
         "--capacity",
@@ -144,6 +149,8 @@ def _scenario_from_args(args: argparse.Namespace) -> tuple[Any, Any]:
         "duration_s": args.duration,
         "substeps": getattr(args, "substeps", None),
     }
+    if getattr(args, "no_omega_r_feedback", False):
+        changes["omega_r_feedback"] = False
     if args.saturation is not None:
         changes["saturation"] = (args.saturation,) * 3
     if args.initial_deg is not None:
@@ -293,7 +300,8 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
         },
     }
     if args.compare_offline:
-        offline = run_experiment(pset, sc, variants, workers=min(3, os.cpu_count() or 1))
+        # the same scenario offline, with the controller blind to Ω_r as over MAVLink: what is left is the wire
+        offline = run_experiment(pset, result.scenario, variants, workers=min(3, os.cpu_count() or 1))
         diff: dict[str, dict[str, float]] = {}
         for v, tr in result.traces.items():
             ref = offline.traces[v]

@@ -201,6 +201,7 @@ async def _fly_variant(
     scenario: Scenario,
     design: ControllerDesign,
     variant: str,
+    hover_thrust: float,
     progress: Callable[[int], None] | None,
 ) -> tuple[Trace, LoopbackStats]:
     ts = scenario.ts_s
@@ -212,7 +213,7 @@ async def _fly_variant(
         d_hat_bound_rad_s2=scenario.d_hat_bound_rad_s2,
         disturbance=VARIANTS[variant],
     )
-    output = ActuatorOutput(_u_scale(scenario), hover_thrust=0.5)
+    output = ActuatorOutput(_u_scale(scenario), hover_thrust=hover_thrust)
     profile = scenario.profile()
     conv_true = to_angular_acceleration(scenario.disturbance_unit, pset.vehicle)
 
@@ -282,10 +283,12 @@ async def _run(
         if await session.command(M.MAV_CMD_USER_1, 0) != M.MAV_RESULT_ACCEPTED:
             raise LoopbackError("the plant at the other end does not run in lockstep (start sim-bridge --lockstep)")
         await _prepare(session, _plant_params(pset, scenario, actual))
+        # thrust is normalized to the autopilot's own hover estimate (u1 = m g / (cos φ cos θ) as offline)
+        hover = await session.get_param("MPC_THR_HOVER" if actual == "px4" else "MOT_THST_HOVER")
         traces: dict[str, Trace] = {}
         stats: dict[str, LoopbackStats] = {}
         for v in variants:
-            traces[v], stats[v] = await _fly_variant(session, pset, scenario, design, v, progress)
+            traces[v], stats[v] = await _fly_variant(session, pset, scenario, design, v, hover, progress)
         return ExperimentResult(pset=pset, scenario=scenario, design=design, traces=traces), stats
     finally:
         await session.close()
@@ -312,4 +315,5 @@ def run_loopback(
         if v not in VARIANTS:
             raise LoopbackError(f"unknown variant {v!r} (choose from {', '.join(VARIANTS)})")
     _plant_params(pset, scenario, flavour)  # refuse an unsupported scenario before starting anything
+    scenario = scenario.with_overrides(omega_r_feedback=False)  # MAVLink carries no rotor speeds
     return asyncio.run(_run(pset, scenario, variants, flavour, connect, progress))

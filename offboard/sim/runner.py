@@ -116,7 +116,8 @@ def run_variant(
             reason = f"an angle left ±{scenario.divergence_deg:g}° at t = {t:.3f} s"
             break
         d_acc = plant.disturbance_accel(t) if known else None
-        out = controller.step(AttitudeMeasurement(ang, rate, plant.omega_r_rad_s), (0.0, 0.0, 0.0), d_acc)
+        omega_r = plant.omega_r_rad_s if scenario.omega_r_feedback else 0.0
+        out = controller.step(AttitudeMeasurement(ang, rate, omega_r), (0.0, 0.0, 0.0), d_acc)
         tilt = math.cos(ang[0]) * math.cos(ang[1])
         u1 = min(weight / tilt, 2.0 * weight) if tilt > 0.05 else 2.0 * weight
         rows_t.append(t)

@@ -51,6 +51,7 @@ class Scenario:
     d_hat_bound_rad_s2: Vec3 = (math.inf, math.inf, math.inf)
     substeps: int = 2
     divergence_deg: float = 90.0
+    omega_r_feedback: bool = True  # the controller sees the plant's Ω_r (False: as over MAVLink, Ω_r = 0)
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.ts_s) and self.ts_s > 0):
@@ -103,6 +104,7 @@ class Scenario:
             "disturbance_scale",
             "substeps",
             "divergence_deg",
+            "omega_r_feedback",
         ):
             if key in data:
                 kw[key] = data.pop(key)
@@ -147,4 +149,5 @@ class Scenario:
             "saturation": lim(self.saturation),
             "d_hat_bound_rad_s2": lim(self.d_hat_bound_rad_s2),
             "substeps": self.substeps,
+            "omega_r_feedback": self.omega_r_feedback,
         }

@@ -34,12 +34,12 @@ def test_paper_experiment_in_loopback_matches_offline() -> None:
     # the paper's claim, measured over the wire: NDO well below no-NDO on [8, 20] s (offline: 4.78 / 4.66)
     ratio = rep["peak_ratio_no_ndo_over_ndo"]
     assert ratio["roll"] == pytest.approx(4.78, rel=0.01) and ratio["yaw"] == pytest.approx(4.66, rel=0.01)
+    # offline with the controller equally blind to Omega_r (MAVLink has no rotor speeds): what is left
+    # is float32 on the wire and eq. (1) there and back — microdegrees
+    assert rep["interpretation"]["scenario"]["omega_r_feedback"] is False
     diff = rep["loopback"]["max_abs_angle_diff_vs_offline_deg"]
     for v in ("ndo", "no_ndo", "full_info"):
-        # roll/pitch differ only through Omega_r (MAVLink has no rotor speeds) during the 1e5 N start;
-        # yaw has no gyroscopic term: float32 on the wire is all that separates it from offline
-        assert diff[v]["roll"] < 0.1 and diff[v]["pitch"] < 0.1, diff
-        assert diff[v]["yaw"] < 1e-4, diff
+        assert max(diff[v].values()) < 1e-4, diff
     ndo = rep["variants"]["ndo"]["roll"]
     assert ndo["reject_10pct_after_5s_s"] == pytest.approx(0.089, abs=0.002)
 
@@ -49,7 +49,7 @@ def test_flyable_design_at_100_hz_on_ardupilot_flavour() -> None:
     assert rep["diverged"] == {}
     assert all(m["u_max_abs"] <= 24.0 + 1e-9 for v in rep["variants"].values() for m in v.values())
     for v, d in rep["loopback"]["max_abs_angle_diff_vs_offline_deg"].items():
-        assert max(d.values()) < 0.2, (v, d)
+        assert max(d.values()) < 1e-3, (v, d)
     assert rep["peak_ratio_no_ndo_over_ndo"]["roll"] > 10
 
 

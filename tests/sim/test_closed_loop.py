@@ -48,3 +48,21 @@ def test_halving_the_integration_step_changes_the_metrics_by_less_than_one_perce
             mf = axis_metrics(fine, i, sc.ts_s, sc.duration_s)
             for key in ("peak_8_20_deg", "peak_8p5_20_deg", "p2p_8_20_deg", "rms_8_20_deg", "u_max_abs"):
                 assert mc[key] == pytest.approx(mf[key], rel=0.01), (params, ax, key)
+
+
+def test_omega_r_feedback_matters_only_for_roll_and_pitch_in_the_start_transient() -> None:
+    """D6: with the paper design's 1e5 N start the gyroscopic term is felt; yaw has none."""
+    import numpy as np
+
+    from offboard.control.params import load_param_set
+    from offboard.sim.runner import run_variant
+    from offboard.sim.scenario import Scenario
+
+    pset = load_param_set("paper")
+    sc = Scenario.from_param_set(pset).with_overrides(duration_s=2.0)
+    seen = run_variant(pset, sc, "ndo")
+    blind = run_variant(pset, sc.with_overrides(omega_r_feedback=False), "ndo")
+    d = np.degrees(np.abs(seen.euler_rad - blind.euler_rad))
+    assert 0.005 < d[:, 0].max() < 0.2 and 0.005 < d[:, 1].max() < 0.2
+    assert d[:, 2].max() < 1e-9
+    assert d[int(1.0 / sc.ts_s):, :2].max() < 1e-3  # gone once the transient is over
