@@ -313,10 +313,17 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
         from offboard.sim.plots import write_figures
 
         report["figures"] = [str(p) for p in write_figures(result, args.plot_dir)]
-    if not args.json and args.compare_offline:
-        for v, d in report["loopback"]["max_abs_angle_diff_vs_offline_deg"].items():
-            print(f"loopback vs offline, {v}: max |Δangle| " + ", ".join(f"{a} {x:.3g}°" for a, x in d.items()))
-    return _emit(report, args, "loopback")
+    code = _emit(report, args, "loopback")
+    if not args.json:
+        for v, s in report["loopback"]["variants"].items():
+            line = f"loopback {v}: {s['samples']} samples over MAVLink in {s['wall_s']:.2f} s"
+            if s["resent"]:
+                line += f", {s['resent']} setpoints re-sent"
+            if args.compare_offline:
+                d = report["loopback"]["max_abs_angle_diff_vs_offline_deg"][v]
+                line += "; max |Δangle| vs offline " + ", ".join(f"{a} {x:.2g}°" for a, x in d.items())
+            print(line)
+    return code
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
