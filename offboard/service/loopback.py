@@ -206,10 +206,17 @@ async def _fly_variant(
 ) -> tuple[Trace, LoopbackStats]:
     ts = scenario.ts_s
     believed = pset.vehicle.scaled(scenario.knowledge_factor)
+    # the plant cannot take more than SIM_U_MAX: an "unsaturated" run is limited there, and the controller
+    # knows it (so its NDO and anti-windup see the command actually applied)
+    u_limit = (
+        min(scenario.saturation[0], UNSATURATED_U_SCALE),
+        min(scenario.saturation[1], UNSATURATED_U_SCALE),
+        min(scenario.saturation[2], UNSATURATED_U_SCALE),
+    )
     controller = AttitudeController(
         design,
         TorqueModel(believed, ts),
-        u_limit=scenario.saturation,
+        u_limit=u_limit,
         d_hat_bound_rad_s2=scenario.d_hat_bound_rad_s2,
         disturbance=VARIANTS[variant],
     )
