@@ -31,6 +31,7 @@ from sim_bridge.disturbance import Profile, constant_profile, eq30, paper_profil
 from sim_bridge.dynamics import QuadrotorPlant
 from sim_bridge.flavour import PX4_OFFBOARD_LOSS_ACTIONS, Behaviour, FlavourSpec, Mode
 from sim_bridge.inner_loops import Gains, InnerLoops
+from sim_bridge.sensors import AttitudeSensor
 from sim_bridge.sim_params import DIST_UNITS
 
 __all__ = ["Autopilot", "Event", "Setpoint"]
@@ -90,6 +91,8 @@ class Autopilot:
         self.counters = _Counters()
         self.loops = InnerLoops()
         self.plant = self._new_plant()
+        self.sensor = AttitudeSensor()
+        self._configure_sensor()
         self.u_applied: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self.rate_sp: Vec3 = (0.0, 0.0, 0.0)
         self.att_sp: Quat = (1.0, 0.0, 0.0, 0.0)
@@ -156,7 +159,20 @@ class Autopilot:
         unit = DIST_UNITS[int(self.params["SIM_DIST_UNIT"])]
         plant.set_disturbance(self._disturbance_profile(), unit)  # type: ignore[arg-type]
 
+    def _configure_sensor(self) -> None:
+        p = self.params
+        steps = round(p["SIM_DELAY_S"] / p["SIM_TS"])
+        self.sensor.configure(p["SIM_NOISE_ATT"], p["SIM_NOISE_RATE"], steps, int(p["SIM_SEED"]))
+        if not self.sensor.primed:
+            self.sensor.sample(self.euler, self.euler_rate)
+
+    def measured(self) -> tuple[Vec3, Vec3]:
+        """(Euler angles, body rates) as the autopilot's estimator reports them (see sim_bridge.sensors)."""
+        return self.sensor.report()
+
     def _param_changed(self, name: str, value: float) -> None:
+        if name in ("SIM_NOISE_ATT", "SIM_NOISE_RATE", "SIM_DELAY_S", "SIM_SEED", "SIM_TS"):
+            self._configure_sensor()
         if name.startswith("SIM_DIST_"):
             self._apply_disturbance(self.plant)
         elif name == "SIM_RESET" and value == 1:
@@ -190,6 +206,8 @@ class Autopilot:
         self.plant = self._new_plant()
         self.plant.t_s = t
         self.loops.reset()
+        self.sensor.reset()
+        self._configure_sensor()
 
     # -- gains -------------------------------------------------------------------------------
     def gains(self) -> Gains:
@@ -420,6 +438,7 @@ class Autopilot:
         if not self.armed:
             self.plant.t_s += dt
             self.u_applied = (0.0, 0.0, 0.0, 0.0)
+            self.sensor.sample(self.euler, self.euler_rate)  # sensors work on the stand too
             return
         inner_dt = 1.0 / self.params["SIM_INNER_HZ"]
         self._inner_accum += dt
@@ -432,6 +451,8 @@ class Autopilot:
             self.events.append(Event(SEV_CRITICAL, "SIM: state became non-finite; plant reset"))
             self.armed = False
             self.reset()
+            return
+        self.sensor.sample(self.euler, self.euler_rate)
 
     def attitude_target_euler(self) -> Vec3:
         return euler_from_quat(self.att_sp)

@@ -82,6 +82,10 @@ def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
         ParamSpec("SIM_INIT_YAW", float(init[2]), -180.0, 180.0, description="initial yaw, deg (on reset)"),
         ParamSpec("SIM_ARM_TILT", 45.0, 0.0, 90.0, description="arming refused beyond this tilt, deg"),
         ParamSpec("SIM_RESET", 0, 0, 1, "int32", "set 1 (disarmed) to reset the plant to SIM_INIT_*"),
+        ParamSpec("SIM_NOISE_ATT", 0.0, 0.0, 10.0, description="reported Euler-angle noise, deg (1 sigma)"),
+        ParamSpec("SIM_NOISE_RATE", 0.0, 0.0, 100.0, description="reported body-rate noise, deg/s (1 sigma)"),
+        ParamSpec("SIM_DELAY_S", 0.0, 0.0, 0.2, description="attitude report latency, s (whole plant steps)"),
+        ParamSpec("SIM_SEED", 1, 0, 2**31 - 1, "int32", "seed of the sensor noise (runs are reproducible)"),
     ]
     if flavour == "px4":
         specs += [

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from offboard.control.kinematics import body_rates_from_euler_rates
 from offboard.link.frames import quat_from_euler
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 from sim_bridge.autopilot import Autopilot
@@ -50,16 +49,14 @@ def _finite(x: float) -> float:
 
 
 def attitude(ap: Autopilot) -> MAVLinkMessage:
-    e = ap.euler
-    p, q, r = body_rates_from_euler_rates(e, ap.euler_rate)
+    e, (p, q, r) = ap.measured()
     yaw = math.remainder(e[2], 2 * math.pi)
     return mavlink.MAVLink_attitude_message(_ms(ap.plant.t_s), e[0], e[1], yaw, p, q, r)
 
 
 def attitude_quaternion(ap: Autopilot) -> MAVLinkMessage:
-    e = ap.euler
+    e, (p, q, r) = ap.measured()
     w, x, y, z = quat_from_euler(*e)
-    p, q, r = body_rates_from_euler_rates(e, ap.euler_rate)
     return mavlink.MAVLink_attitude_quaternion_message(_ms(ap.plant.t_s), w, x, y, z, p, q, r, (0.0, 0.0, 0.0, 0.0))
 
 

@@ -6,6 +6,7 @@ import contextlib
 import os
 import struct
 import subprocess
+import threading
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -93,22 +94,36 @@ def set_px4_int_param(m: Any, name: str, value: int) -> None:
 
 
 def run_mavproxy(port: int, workdir: Path, commands: list[tuple[str, float]], modules: str = "param") -> str:
-    """Run MAVProxy headless on ``udpin:127.0.0.1:port``, type ``commands`` (each then waiting), return its output."""
+    """Run MAVProxy headless on ``udpin:127.0.0.1:port``; once it has seen the vehicle, type ``commands``
+    (each then waiting its seconds) and return everything it printed."""
     proc = subprocess.Popen(
         ["mavproxy.py", f"--master=udpin:127.0.0.1:{port}", f"--default-modules={modules}",
          f"--state-basedir={workdir}"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=workdir,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},  # line by line, so we can see when it is ready
     )
-    assert proc.stdin is not None
+    assert proc.stdin is not None and proc.stdout is not None
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)  # type: ignore[union-attr]
+    reader.start()
     try:
-        time.sleep(3.0)
+        deadline = time.monotonic() + 60.0
+        while not any("Detected vehicle" in ln for ln in lines):
+            seen = "".join(lines)
+            assert time.monotonic() < deadline and proc.poll() is None, f"MAVProxy did not see the vehicle:\n{seen}"
+            time.sleep(0.1)
         for cmd, wait in [("set param_ftp 0", 0.2), *commands, ("exit", 0.0)]:
             proc.stdin.write(cmd + "\n")
             proc.stdin.flush()
             time.sleep(wait)
-        out, _ = proc.communicate(timeout=10)
+        proc.stdin.close()  # EOF: MAVProxy's input thread ends and it exits
+        proc.wait(timeout=20)
     finally:
         if proc.poll() is None:
             proc.kill()
-            proc.communicate()
-    return out
+            proc.wait()
+        reader.join(timeout=5)
+        if not proc.stdin.closed:
+            proc.stdin.close()
+        proc.stdout.close()
+    return "".join(lines)

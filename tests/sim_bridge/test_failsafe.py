@@ -36,17 +36,17 @@ def test_px4_failsafe_real_time(start_bridge: Callable[..., Bridge]) -> None:
     t_end = time.monotonic() + 2.0
     while time.monotonic() < t_end:
         m.mav.set_attitude_target_send(0, 1, 1, 0, (1, 0, 0, 0), 0, 0, 0, 0.5)
+        t_last = time.monotonic()
         time.sleep(0.05)
         seen += drain(m)
     assert not [s for s in seen if s.get_type() == "STATUSTEXT" and "Failsafe" in s.text]
     hbs = [h for h in seen if h.get_type() == "HEARTBEAT" and h.get_srcComponent() == 1]
     assert hbs and all(mavutil.mode_string_v10(h) == "OFFBOARD" for h in hbs)
     # stop: the failsafe fires after COM_OF_LOSS_T, not before, and says so
-    t_stop = time.monotonic()
     st = recv(m, "STATUSTEXT", 3.0, lambda s: "Failsafe activated" in s.text)
-    delay = time.monotonic() - t_stop
+    delay = time.monotonic() - t_last  # from the last setpoint sent
     assert st is not None
-    assert 0.45 <= delay <= 0.5 + 0.3, delay
+    assert 0.48 <= delay <= 0.5 + 0.3, delay
     age = float(re.search(r"\(([\d.]+) s\)", st.text).group(1))  # type: ignore[union-attr]
     assert 0.5 <= age <= 0.52  # in simulated time the check is exact to a plant step
     hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.get_srcComponent() == 1)
