@@ -312,7 +312,8 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
     if not args.no_plots:
         from offboard.sim.plots import write_figures
 
-        report["figures"] = [str(p) for p in write_figures(result, args.plot_dir)]
+        where = f"loopback over MAVLink, {args.flavour}-like sim-bridge"
+        report["figures"] = [str(p) for p in write_figures(result, args.plot_dir, where=where)]
     code = _emit(report, args, "loopback")
     if not args.json:
         for v, s in report["loopback"]["variants"].items():

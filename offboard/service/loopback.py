@@ -263,6 +263,18 @@ async def _fly_variant(
     return recorder.trace(variant, result), stats
 
 
+async def _wait_for_bridge(session: AutopilotSession, proc: subprocess.Popen[bytes] | None) -> None:
+    """The first HEARTBEAT, or a clear error if the bridge we started died first."""
+    for _ in range(30):
+        try:
+            await session.wait_heartbeat(0.5)
+            return
+        except LinkTimeoutError:
+            if proc is not None and proc.poll() is not None:
+                raise LoopbackError(f"sim-bridge exited with code {proc.returncode} before it spoke") from None
+    await session.wait_heartbeat(0.1)
+
+
 async def _run(
     pset: ParamSet,
     scenario: Scenario,
@@ -283,7 +295,7 @@ async def _run(
                  "--connect", f"udpout:127.0.0.1:{port}", "--log-level", "WARNING"],
             )
         try:
-            await session.wait_heartbeat(15.0)
+            await _wait_for_bridge(session, proc)
         except LinkTimeoutError as exc:
             raise LoopbackError(str(exc)) from None
         actual = session.flavour or flavour

@@ -29,7 +29,9 @@ _SYMBOL = {"roll": ("φ", "2"), "pitch": ("θ", "3"), "yaw": ("ψ", "4")}
 _U_UNIT = {"roll": "N", "pitch": "N", "yaw": "N·m"}
 
 
-def write_figures(result: ExperimentResult, out_dir: str | Path, prefix: str = "fig") -> list[Path]:
+def write_figures(
+    result: ExperimentResult, out_dir: str | Path, prefix: str = "fig", where: str = "offline"
+) -> list[Path]:
     """Write ``{prefix}_roll.png``, ``_pitch.png``, ``_yaw.png`` into ``out_dir``; return their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -67,7 +69,7 @@ def write_figures(result: ExperimentResult, out_dir: str | Path, prefix: str = "
                 a.grid(True, alpha=0.3)
         axes[0][-1].legend(fontsize=7, loc="best")
         axes[2][-1].legend(fontsize=7, loc="best")
-        fig.suptitle(f"{name} — {result.pset.name} (T = {result.scenario.ts_s * 1e3:g} ms)")
+        fig.suptitle(f"{name} — {result.pset.name} (T = {result.scenario.ts_s * 1e3:g} ms, {where})")
         fig.tight_layout()
         path = out / f"{prefix}_{name}.png"
         fig.savefig(path, dpi=90)
