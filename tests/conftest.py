@@ -56,10 +56,15 @@ class Bridge:
 def start_bridge(tmp_path: Path) -> Iterator[Callable[..., Bridge]]:
     bridges: list[Bridge] = []
 
-    def start(*args: str, links: list[str] | None = None) -> Bridge:
+    def start(*args: str, links: list[str] | None = None, connect_urls: list[str] | None = None) -> Bridge:
+        """``links``: schemes, each on a fresh loopback port; ``connect_urls``: exact URLs instead."""
         ports: list[int] = []
         connect: list[str] = []
-        for spec in links or ["udpout"]:
+        if connect_urls is not None:
+            for url in connect_urls:
+                ports.append(int(url.rsplit(":", 1)[1]))
+                connect += ["--connect", url]
+        for spec in ([] if connect_urls is not None else links or ["udpout"]):
             port = free_port(socket.SOCK_STREAM if spec.startswith("tcp") else socket.SOCK_DGRAM)
             ports.append(port)
             connect += ["--connect", f"{spec}:127.0.0.1:{port}"]
