@@ -81,7 +81,8 @@ def _add_experiment_args(p: argparse.ArgumentParser, plot_dir: str) -> None:
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="offboard",
-        description="Discrete NDO + I/O-linearizing attitude controller (offline experiment, benchmarks).",
+        description="Discrete NDO + I/O-linearizing attitude controller: the paper's experiment offline and in "
+        "loopback over MAVLink, designs, benchmarks.",
     )
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -274,10 +275,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_loopback(args: argparse.Namespace) -> int:
-    import numpy as np
-
-    from offboard.service.loopback import run_loopback
-    from offboard.sim.experiment import run_experiment
+    from offboard.service.loopback import compare_with_offline, run_loopback
 
     pset, sc = _scenario_from_args(args)
     variants = _variants(args)
@@ -300,15 +298,9 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
         },
     }
     if args.compare_offline:
-        # the same scenario offline, with the controller blind to Ω_r as over MAVLink: what is left is the wire
-        offline = run_experiment(pset, result.scenario, variants, workers=min(3, os.cpu_count() or 1))
-        diff: dict[str, dict[str, float]] = {}
-        for v, tr in result.traces.items():
-            ref = offline.traces[v]
-            n = min(len(tr.t_s), len(ref.t_s))
-            d = np.degrees(np.abs(tr.euler_rad[:n] - ref.euler_rad[:n])).max(axis=0) if n else [math.nan] * 3
-            diff[v] = {ax: float(x) for ax, x in zip(("roll", "pitch", "yaw"), d, strict=True)}
-        report["loopback"]["max_abs_angle_diff_vs_offline_deg"] = diff
+        report["loopback"]["max_abs_angle_diff_vs_offline_deg"] = compare_with_offline(
+            result, workers=min(3, os.cpu_count() or 1)
+        )
     if not args.no_plots:
         from offboard.sim.plots import write_figures
 

@@ -35,12 +35,12 @@ from offboard.link.params import encode_param_value
 from offboard.link.session import AutopilotSession, LinkTimeoutError
 from offboard.service.loop import ControlLoop, LoopResult
 from offboard.service.output import ActuatorOutput
-from offboard.sim.experiment import ExperimentResult
+from offboard.sim.experiment import ExperimentResult, run_experiment
 from offboard.sim.runner import VARIANTS, Trace
 from offboard.sim.scenario import Scenario
 from sim_bridge.disturbance import to_angular_acceleration
 
-__all__ = ["LoopbackError", "LoopbackStats", "run_loopback"]
+__all__ = ["LoopbackError", "LoopbackStats", "compare_with_offline", "run_loopback"]
 
 log = logging.getLogger(__name__)
 
@@ -336,3 +336,16 @@ def run_loopback(
     _plant_params(pset, scenario, flavour)  # refuse an unsupported scenario before starting anything
     scenario = scenario.with_overrides(omega_r_feedback=False)  # MAVLink carries no rotor speeds
     return asyncio.run(_run(pset, scenario, variants, flavour, connect, progress))
+
+
+def compare_with_offline(result: ExperimentResult, workers: int = 1) -> dict[str, dict[str, float]]:
+    """Largest |angle difference| (deg) per variant and axis between a loopback run and the same scenario
+    offline — with the controller equally blind to Ω_r, so what remains is the wire."""
+    offline = run_experiment(result.pset, result.scenario, list(result.traces), workers=workers)
+    diff: dict[str, dict[str, float]] = {}
+    for v, tr in result.traces.items():
+        ref = offline.traces[v]
+        n = min(len(tr.t_s), len(ref.t_s))
+        d = np.degrees(np.abs(tr.euler_rad[:n] - ref.euler_rad[:n])).max(axis=0) if n else np.full(3, np.nan)
+        diff[v] = {ax: float(x) for ax, x in zip(("roll", "pitch", "yaw"), d, strict=True)}
+    return diff
