@@ -122,6 +122,12 @@ class ControlLoop:
     def _on_attitude(self, msg: MAVLinkMessage) -> None:
         if self._done is None or self._done.done():
             return
+        try:
+            self._sample(msg)
+        except Exception as exc:  # a bug here must end the run with its cause, not stall it
+            self._done.set_exception(exc)
+
+    def _sample(self, msg: MAVLinkMessage) -> None:
         t_ms = int(msg.time_boot_ms)
         if self._last_time_ms is not None and t_ms <= self._last_time_ms:
             lost = time.monotonic() - self._last_sent_s > RESEND_AFTER_S

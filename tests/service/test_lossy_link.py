@@ -108,4 +108,3 @@ def test_a_lossy_link_flies_the_same_flight(
     assert dropped > 5 and passed > 1000  # the relay really lost datagrams
     assert lossy["loopback"]["variants"]["ndo"]["resent"] > 0  # and some of them were our setpoints
     assert lossy["variants"] == clean["variants"]  # every figure of merit identical
-    print(f"dropped {dropped} of {dropped + passed}, resent {lossy['loopback']['variants']['ndo']['resent']}")
