@@ -1,9 +1,12 @@
 """The autopilot's own loops below an attitude or rate setpoint, like PX4's mc_att/mc_rate_control.
 
 Attitude: P on the quaternion error → body-rate setpoint (clamped to SIM_RATE_MAX).
-Rate: PID on body rates → angular-acceleration demand → channel moments through the plant's
-own inertia and lever arm (u2, u3 = I α / l; u4 = I_z α), saturated; the integrator stops
-in the direction of saturation and is reset on disarm or mode change.
+Rate: PID on body rates → body angular-acceleration demand α_b → the Euler-angle acceleration
+that produces it, Ξ̈ = T⁻¹(α_b − Ṫ·Ξ̇) (eq. 1 differentiated; the plant, eqs. 5–7, is written in
+Euler angles) → channel moments through the plant's own inertia and lever arm (u2, u3 = I Ξ̈ / l;
+u4 = I_z Ξ̈), saturated; the integrator stops in the direction of saturation and is reset on
+disarm or mode change. Without the conversion the loop gain would be T(φ, θ), cross-coupled
+away from level, which a real rate loop acting on body torques does not have.
 """
 
 from __future__ import annotations
@@ -11,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from offboard.control.kinematics import body_rates_from_euler_rates
+from offboard.control.kinematics import body_rates_from_euler_rates, euler_rates_from_body_rates
 from offboard.control.model import Vec3
 from offboard.link.frames import Quat, quat_from_euler, quat_mul
 
@@ -64,16 +67,38 @@ class InnerLoops:
         prev = self._prev_rate if self._prev_rate is not None else omega
         self._prev_rate = omega
         out = [0.0, 0.0, 0.0]
+        errs = [0.0, 0.0, 0.0]
+        alpha_b = [0.0, 0.0, 0.0]
         for a in range(3):
             sp = rate_sp[a] if math.isfinite(rate_sp[a]) else 0.0
-            err = sp - omega[a]
+            errs[a] = sp - omega[a]
             d_omega = (omega[a] - prev[a]) / dt if dt > 0 else 0.0
-            alpha = gains.rate_p * err + gains.rate_i * self._integ[a] - gains.rate_d * d_omega
-            u = alpha * inertia[a] / arm[a]
-            lim = gains.u_max
-            saturated_up = u > lim
-            saturated_down = u < -lim
-            if not ((saturated_up and err > 0) or (saturated_down and err < 0)):
+            alpha_b[a] = gains.rate_p * errs[a] + gains.rate_i * self._integ[a] - gains.rate_d * d_omega
+        try:
+            tdot = _tdot_times_rates(euler, euler_rate)
+            accel = euler_rates_from_body_rates(
+                euler, (alpha_b[0] - tdot[0], alpha_b[1] - tdot[1], alpha_b[2] - tdot[2])
+            )
+        except ValueError:  # gimbal lock: fall back to the body demand
+            accel = (alpha_b[0], alpha_b[1], alpha_b[2])
+        lim = gains.u_max
+        for a in range(3):
+            u = accel[a] * inertia[a] / arm[a]
+            err = errs[a]
+            if not ((u > lim and err > 0) or (u < -lim and err < 0)):
                 self._integ[a] += err * dt
             out[a] = max(-lim, min(lim, u)) if math.isfinite(u) else 0.0
         return (out[0], out[1], out[2])
+
+
+def _tdot_times_rates(euler: Vec3, euler_rate: Vec3) -> Vec3:
+    """Ṫ(φ, θ)·Ξ̇, the part of ω̇ = T Ξ̈ + Ṫ Ξ̇ that the Euler rates alone produce (eq. 1 differentiated)."""
+    phi, theta, _ = euler
+    dphi, dtheta, dpsi = euler_rate
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    return (
+        -cth * dtheta * dpsi,
+        -sphi * dphi * dtheta + (cphi * cth * dphi - sphi * sth * dtheta) * dpsi,
+        -cphi * dphi * dtheta + (-sphi * cth * dphi - cphi * sth * dtheta) * dpsi,
+    )
