@@ -19,7 +19,13 @@ def fly(b: Bridge, samples: int = 300) -> list[tuple[int, float, float, float, f
     m = gcs(b.port)
     set_px4_int_param(m, "SIM_DIST_TYPE", 2)  # paper schedule: 0 / 10 / eq. (30)
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
-    last = -1
+    # the plant's time now (a lockstep plant repeats its state every 0.2 s): answers are only what is newer,
+    # so a repeat that crosses our first setpoint is not mistaken for its answer
+    while m.recv_match(blocking=False) is not None:  # drop what is queued, then ask the plant's time
+        pass
+    now = recv(m, "ATTITUDE", 2.0)
+    assert now is not None
+    last = now.time_boot_ms
     out = []
 
     def send(k: int, moments: tuple[float, float, float]) -> None:

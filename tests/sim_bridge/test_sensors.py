@@ -16,7 +16,11 @@ M = mavutil.mavlink
 
 def samples(m: Any, n: int, moments: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> list[Any]:
     out = []
-    last = -1
+    while m.recv_match(blocking=False) is not None:  # drop what is queued, then ask the plant's time
+        pass
+    now = recv(m, "ATTITUDE", 2.0)  # the plant's time now: only newer ATTITUDEs answer our setpoints
+    assert now is not None
+    last = now.time_boot_ms
     for _ in range(n):
         m.mav.set_actuator_control_target_send(0, 0, 1, 1, (*moments, 0.5, 0, 0, 0, 0))
         a = recv(m, "ATTITUDE", 2.0, lambda a, last=last: a.time_boot_ms > last)
