@@ -113,6 +113,13 @@ def _build_parser() -> argparse.ArgumentParser:
         help="use a sim-bridge already running with --lockstep (e.g. udpin:127.0.0.1:14540) instead of starting one",
     )
     loop.add_argument(
+        "--output",
+        choices=["actuator", "rates"],
+        default="actuator",
+        help="actuator: torque channels (the paper, bundled plant only); rates: body-rate setpoints (PX4/ArduPilot)",
+    )
+    loop.add_argument("--tau", type=_positive_float, default=0.05, help="rates: the rate loop time constant, s")
+    loop.add_argument(
         "--compare-offline", action="store_true", help="also run offline and report the largest angle differences"
     )
 
@@ -275,21 +282,30 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _cmd_loopback(args: argparse.Namespace) -> int:
-    from offboard.service.loopback import compare_with_offline, run_loopback
+    from offboard.service.loopback import OutputMode, compare_with_offline, run_loopback
 
     pset, sc = _scenario_from_args(args)
     variants = _variants(args)
     bar = _progress_bar(sc.n_samples * len(variants), "loopback")
     try:
         result, stats = run_loopback(
-            pset, sc, variants, flavour=args.flavour, connect=args.connect, progress=bar.update if bar else None
+            pset,
+            sc,
+            variants,
+            flavour=args.flavour,
+            connect=args.connect,
+            output=OutputMode(args.output, args.tau),
+            progress=bar.update if bar else None,
         )
     finally:
         if bar is not None:
             bar.close()
     report = result.report()
     report["loopback"] = {
-        "transport": "MAVLink 2 over UDP on 127.0.0.1: ATTITUDE in, SET_ACTUATOR_CONTROL_TARGET out",
+        "transport": "MAVLink 2 over UDP on 127.0.0.1: ATTITUDE in, "
+        + ("SET_ACTUATOR_CONTROL_TARGET" if args.output == "actuator" else "SET_ATTITUDE_TARGET (body rates)")
+        + " out",
+        "output": {"mode": args.output, "tau_s": args.tau if args.output == "rates" else None},
         "plant": args.connect or f"sim-bridge --lockstep --flavour {args.flavour} (started for this run)",
         "variants": {
             v: {"samples": s.samples, "resent": s.resent, "invalid_samples": s.invalid_samples,

@@ -2,7 +2,8 @@
 
 The control law, the pre-controller and the NDO are written once against
 :class:`PlantModel`; each output mode supplies its own f and g. Here: the paper's rigid-body
-torque model (Appendix A, eqs. A.2–A.7) with the errata fixed.
+torque model (Appendix A, eqs. A.2–A.7) with the errata fixed, and the model of an autopilot's
+rate loop for the body-rate output mode (real PX4/ArduPilot take no torques over MAVLink).
 
 State convention (eqs. 8–10): ``x1 = Ξ(k)``, ``x2 = Ξ(k+1)``, per axis (roll, pitch, yaw), in rad.
 ``d(k) = T²·d̄(k)`` is in the same per-step units (rad), d̄ in rad/s².
@@ -15,7 +16,7 @@ from typing import Protocol
 from offboard.control.errors import ParameterError
 from offboard.control.vehicle import VehicleParams
 
-__all__ = ["PlantModel", "TorqueModel", "Vec3"]
+__all__ = ["PlantModel", "RateLoopModel", "TorqueModel", "Vec3"]
 
 Vec3 = tuple[float, float, float]
 
@@ -80,3 +81,47 @@ class TorqueModel:
         f_pitch = (2.0 - c_p) * x2[1] + (c_p - 1.0) * x1[1] + dphi * dpsi * k_p - dphi * gy_p * omega_r_rad_s
         f_yaw = (2.0 - c_y) * x2[2] + (c_y - 1.0) * x1[2] + dphi * dtheta * k_y
         return (f_roll, f_pitch, f_yaw)
+
+
+class RateLoopModel:
+    """The autopilot's rate loop as seen from above: Ξ̈ = (u − Ξ̇)/τ per axis, u the Euler-rate setpoint.
+
+    Discretized the way eqs. (8)–(9) are (forward differences, x2 = Ξ(k+1)):
+
+        Ξ(k+2) = (2 − T/τ)·x2 + (T/τ − 1)·x1 + (T²/τ)·u(k) + d(k)
+
+    so the law (24), the pre-controller and the NDO carry over unchanged; the NDO lumps into d
+    whatever the first-order picture misses (the rate loop's integrator and saturation, external
+    torques, couplings). τ is a parameter: ≈ 1/P of the rate loop (1/SIM_RATE_P on the bundled
+    plant; measured in tests/service/test_rates_mode.py).
+    """
+
+    __slots__ = ("_a", "_g", "_ts")
+
+    def __init__(self, tau_s: float | Vec3, ts_s: float) -> None:
+        taus = (tau_s, tau_s, tau_s) if isinstance(tau_s, int | float) else tuple(tau_s)
+        if not ts_s > 0:
+            raise ParameterError(f"sampling time must be > 0 s, got {ts_s!r}")
+        if len(taus) != 3 or not all(t > 0 and t < float("inf") for t in taus):
+            raise ParameterError(f"rate-loop time constant must be > 0 s (one or three values), got {tau_s!r}")
+        self._ts = ts_s
+        self._a = (ts_s / taus[0], ts_s / taus[1], ts_s / taus[2])
+        self._g = (ts_s * self._a[0], ts_s * self._a[1], ts_s * self._a[2])
+
+    @property
+    def ts_s(self) -> float:
+        return self._ts
+
+    @property
+    def g(self) -> Vec3:
+        """g = T²/τ per axis."""
+        return self._g
+
+    def f(self, x1: Vec3, x2: Vec3, omega_r_rad_s: float) -> Vec3:
+        """f = (2 − T/τ)·x2 + (T/τ − 1)·x1 (Ω_r does not enter: the rate loop absorbs the gyroscopic term)."""
+        a = self._a
+        return (
+            (2.0 - a[0]) * x2[0] + (a[0] - 1.0) * x1[0],
+            (2.0 - a[1]) * x2[1] + (a[1] - 1.0) * x1[1],
+            (2.0 - a[2]) * x2[2] + (a[2] - 1.0) * x1[2],
+        )

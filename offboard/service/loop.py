@@ -24,7 +24,7 @@ from offboard.control.kinematics import euler_rates_from_body_rates
 from offboard.control.model import Vec3
 from offboard.link.mavlink import MAVLinkMessage
 from offboard.link.session import AutopilotSession
-from offboard.service.output import ActuatorOutput
+from offboard.service.output import OutputEncoder
 
 __all__ = ["ControlLoop", "LoopResult"]
 
@@ -62,7 +62,7 @@ class ControlLoop:
         self,
         session: AutopilotSession,
         controller: AttitudeController,
-        output: ActuatorOutput,
+        output: OutputEncoder,
         *,
         samples: int,
         reference_rad: Vec3 = (0.0, 0.0, 0.0),
@@ -129,7 +129,9 @@ class ControlLoop:
 
     def _sample(self, msg: MAVLinkMessage) -> None:
         t_ms = int(msg.time_boot_ms)
-        if self._last_time_ms is not None and t_ms <= self._last_time_ms:
+        min_step_ms = 0.5 * self._controller.ts_s * 1000.0
+        if self._last_time_ms is not None and t_ms - self._last_time_ms < min_step_ms:
+            # not a new sample: a repeat (or a streamed ATTITUDE from inside the plant's sample)
             lost = time.monotonic() - self._last_sent_s > RESEND_AFTER_S
             if t_ms == self._last_time_ms and self._last_msg is not None and lost:
                 self._session.send(self._last_msg)  # our setpoint was lost: the plant is still waiting

@@ -28,19 +28,19 @@ import numpy as np
 from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput
 from offboard.control.design import ControllerDesign
 from offboard.control.errors import ControlError
-from offboard.control.model import TorqueModel, Vec3
+from offboard.control.model import PlantModel, RateLoopModel, TorqueModel, Vec3
 from offboard.control.params import ParamSet
 from offboard.link.mavlink import mavlink
 from offboard.link.params import encode_param_value
 from offboard.link.session import AutopilotSession, LinkTimeoutError
 from offboard.service.loop import ControlLoop, LoopResult
-from offboard.service.output import ActuatorOutput
+from offboard.service.output import ActuatorOutput, OutputEncoder, RatesOutput
 from offboard.sim.experiment import ExperimentResult, run_experiment
 from offboard.sim.runner import VARIANTS, Trace
 from offboard.sim.scenario import Scenario
 from sim_bridge.disturbance import to_angular_acceleration
 
-__all__ = ["LoopbackError", "LoopbackStats", "compare_with_offline", "run_loopback"]
+__all__ = ["LoopbackError", "LoopbackStats", "OutputMode", "compare_with_offline", "run_loopback"]
 
 log = logging.getLogger(__name__)
 
@@ -48,6 +48,23 @@ M = mavlink
 UNSATURATED_U_SCALE = 1e6  # SIM_U_MAX when the scenario has no limit (the largest the plant accepts)
 _DIST_TYPE = {"zero": 0, "paper": 2}
 _DIST_UNIT = {"torque": 0, "acceleration": 1, "channel": 2}
+OUTPUT_MODES = ("actuator", "rates")
+INNER_LOOP_HZ = 500.0  # the bundled autopilot's attitude/rate loops in rates mode, like PX4's
+RATE_LIMIT_RAD_S = 3.5  # SIM_RATE_MAX: the autopilot clamps body-rate setpoints here
+
+
+@dataclass(frozen=True, slots=True)
+class OutputMode:
+    """How the controller commands the vehicle: ``actuator`` (torque channels, the paper) or ``rates``."""
+
+    name: str = "actuator"
+    tau_s: float = 0.05  # rates: the rate loop's time constant (1/SIM_RATE_P = 1/20 s on the bundled plant)
+
+    def __post_init__(self) -> None:
+        if self.name not in OUTPUT_MODES:
+            raise LoopbackError(f"output mode must be one of {', '.join(OUTPUT_MODES)}, got {self.name!r}")
+        if not (math.isfinite(self.tau_s) and self.tau_s > 0):
+            raise LoopbackError(f"rate-loop time constant must be > 0 s, got {self.tau_s!r}")
 
 
 class LoopbackError(ControlError):
@@ -69,7 +86,7 @@ def _u_scale(scenario: Scenario) -> float:
     return UNSATURATED_U_SCALE if math.isinf(lim) else lim
 
 
-def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str) -> list[tuple[str, float]]:
+def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str, mode: OutputMode) -> list[tuple[str, float]]:
     v = pset.vehicle
     if len(set(v.k_trans_n_s_m)) != 1 or len(set(v.k_rot)) != 1:
         raise LoopbackError("the bundled plant takes one translational and one rotational drag for all axes")
@@ -83,6 +100,11 @@ def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str) -> list[tupl
     ts = scenario.ts_s
     if not 0.0002 <= ts <= 0.02:
         raise LoopbackError(f"loopback needs 0.2 ms <= ts <= 20 ms (the plant's SIM_TS range), got {ts:g} s")
+    plant_ts, inner_hz = ts, min(INNER_LOOP_HZ, 1.0 / ts)
+    if mode.name == "rates":  # the autopilot's loops run faster than the link, as on a real vehicle
+        steps = round(ts / 0.001)
+        plant_ts = ts / steps if steps >= 1 and abs(steps * 0.001 - ts) < 1e-12 else ts
+        inner_hz = min(INNER_LOOP_HZ, 1.0 / plant_ts)
     deg = [math.degrees(x) for x in scenario.initial_euler_rad]
     if any(r != 0.0 for r in scenario.initial_rate_rad_s):
         raise LoopbackError("loopback starts the plant at rest (initial rates must be 0)")
@@ -98,8 +120,9 @@ def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str) -> list[tupl
         ("SIM_KROT", v.k_rot[0]),
         ("SIM_KTRANS", v.k_trans_n_s_m[0]),
         ("SIM_U_MAX", _u_scale(scenario)),
-        ("SIM_INNER_HZ", min(500.0, 1.0 / ts)),
-        ("SIM_TS", ts),
+        ("SIM_INNER_HZ", min(inner_hz, 1.0 / ts)),  # valid for the old SIM_TS and the new one
+        ("SIM_TS", plant_ts),
+        ("SIM_INNER_HZ", inner_hz),
         ("SIM_LOCKSTEP_DT", ts),
         ("SIM_DIST_TYPE", _DIST_TYPE[scenario.disturbance]),
         ("SIM_DIST_SCALE", scenario.disturbance_scale),
@@ -110,13 +133,22 @@ def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str) -> list[tupl
         ("SIM_INIT_YAW", deg[2]),
         ("SIM_ARM_TILT", 90.0),  # the experiment starts tilted on purpose
     ]
-    params.append(("COM_OF_LOSS_T", 1.0) if flavour == "px4" else ("GUID_TIMEOUT", 3.0))
+    if mode.name == "rates":
+        params.append(("SIM_RATE_MAX", RATE_LIMIT_RAD_S))
+    if flavour == "px4":
+        params.append(("COM_OF_LOSS_T", 1.0))
+    else:  # thrust is thrust (not a climb rate), like PX4's, so one encoder serves both
+        params += [("GUID_TIMEOUT", 3.0), ("GUID_OPTIONS", 8)]
     return params
 
 
 async def _prepare(session: AutopilotSession, params: list[tuple[str, float]]) -> None:
     for name, value in params:
         await session.set_param(name, value)
+    # in lockstep every sample is answered with ATTITUDE: the periodic streams would only add
+    # messages from inside a sample (PX4 streams ATTITUDE at 50 Hz of simulated time by default)
+    for msgid in (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_ATTITUDE_QUATERNION):
+        await session.command_ok(M.MAV_CMD_SET_MESSAGE_INTERVAL, msgid, -1)
 
 
 async def _reset_plant(session: AutopilotSession) -> None:
@@ -127,7 +159,7 @@ async def _reset_plant(session: AutopilotSession) -> None:
     await session.get_param("SIM_RESET")
 
 
-async def _stream_and_engage(session: AutopilotSession, output: ActuatorOutput, euler0: Vec3) -> None:
+async def _stream_and_engage(session: AutopilotSession, output: OutputEncoder, euler0: Vec3) -> None:
     """Prove life with zero-moment setpoints (the plant is frozen while disarmed), enter the external
     mode (confirmed from HEARTBEAT), then arm."""
     got: asyncio.Queue[None] = asyncio.Queue()
@@ -202,25 +234,35 @@ async def _fly_variant(
     design: ControllerDesign,
     variant: str,
     hover_thrust: float,
+    mode: OutputMode,
     progress: Callable[[int], None] | None,
 ) -> tuple[Trace, LoopbackStats]:
     ts = scenario.ts_s
     believed = pset.vehicle.scaled(scenario.knowledge_factor)
-    # the plant cannot take more than SIM_U_MAX: an "unsaturated" run is limited there, and the controller
-    # knows it (so its NDO and anti-windup see the command actually applied)
-    u_limit = (
-        min(scenario.saturation[0], UNSATURATED_U_SCALE),
-        min(scenario.saturation[1], UNSATURATED_U_SCALE),
-        min(scenario.saturation[2], UNSATURATED_U_SCALE),
-    )
+    model: PlantModel
+    output: OutputEncoder
+    if mode.name == "rates":
+        # u is an Euler-rate setpoint (rad/s), limited where the autopilot clamps it
+        model = RateLoopModel(mode.tau_s, ts)
+        u_limit = (RATE_LIMIT_RAD_S,) * 3
+        output = RatesOutput(RATE_LIMIT_RAD_S, hover_thrust=hover_thrust)
+    else:
+        model = TorqueModel(believed, ts)
+        # the plant cannot take more than SIM_U_MAX: an "unsaturated" run is limited there, and the
+        # controller knows it (so its NDO and anti-windup see the command actually applied)
+        u_limit = (
+            min(scenario.saturation[0], UNSATURATED_U_SCALE),
+            min(scenario.saturation[1], UNSATURATED_U_SCALE),
+            min(scenario.saturation[2], UNSATURATED_U_SCALE),
+        )
+        output = ActuatorOutput(_u_scale(scenario), hover_thrust=hover_thrust)
     controller = AttitudeController(
         design,
-        TorqueModel(believed, ts),
+        model,
         u_limit=u_limit,
         d_hat_bound_rad_s2=scenario.d_hat_bound_rad_s2,
         disturbance=VARIANTS[variant],
     )
-    output = ActuatorOutput(_u_scale(scenario), hover_thrust=hover_thrust)
     profile = scenario.profile()
     conv_true = to_angular_acceleration(scenario.disturbance_unit, pset.vehicle)
 
@@ -281,6 +323,7 @@ async def _run(
     variants: Sequence[str],
     flavour: str,
     connect: str | None,
+    mode: OutputMode,
     progress: Callable[[int], None] | None,
 ) -> tuple[ExperimentResult, dict[str, LoopbackStats]]:
     design = pset.design_at(scenario.ts_s)
@@ -301,13 +344,13 @@ async def _run(
         actual = session.flavour or flavour
         if await session.command(M.MAV_CMD_USER_1, 0) != M.MAV_RESULT_ACCEPTED:
             raise LoopbackError("the plant at the other end does not run in lockstep (start sim-bridge --lockstep)")
-        await _prepare(session, _plant_params(pset, scenario, actual))
+        await _prepare(session, _plant_params(pset, scenario, actual, mode))
         # thrust is normalized to the autopilot's own hover estimate (u1 = m g / (cos φ cos θ) as offline)
         hover = await session.get_param("MPC_THR_HOVER" if actual == "px4" else "MOT_THST_HOVER")
         traces: dict[str, Trace] = {}
         stats: dict[str, LoopbackStats] = {}
         for v in variants:
-            traces[v], stats[v] = await _fly_variant(session, pset, scenario, design, v, hover, progress)
+            traces[v], stats[v] = await _fly_variant(session, pset, scenario, design, v, hover, mode, progress)
         return ExperimentResult(pset=pset, scenario=scenario, design=design, traces=traces), stats
     finally:
         await session.close()
@@ -327,15 +370,17 @@ def run_loopback(
     *,
     flavour: str = "px4",
     connect: str | None = None,
+    output: OutputMode | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> tuple[ExperimentResult, dict[str, LoopbackStats]]:
     """Run the variants over MAVLink against sim-bridge (spawned in lockstep unless ``connect`` is given)."""
+    mode = output or OutputMode()
     for v in variants:
         if v not in VARIANTS:
             raise LoopbackError(f"unknown variant {v!r} (choose from {', '.join(VARIANTS)})")
-    _plant_params(pset, scenario, flavour)  # refuse an unsupported scenario before starting anything
+    _plant_params(pset, scenario, flavour, mode)  # refuse an unsupported scenario before starting anything
     scenario = scenario.with_overrides(omega_r_feedback=False)  # MAVLink carries no rotor speeds
-    return asyncio.run(_run(pset, scenario, variants, flavour, connect, progress))
+    return asyncio.run(_run(pset, scenario, variants, flavour, connect, mode, progress))
 
 
 def compare_with_offline(result: ExperimentResult, workers: int = 1) -> dict[str, dict[str, float]]:

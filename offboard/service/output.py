@@ -5,18 +5,39 @@ group 0, controls[0..2] = u2, u3, u4 normalized by the plant's per-channel limit
 controls[3] = collective thrust, PX4-normalized (hover at ``hover_thrust``), tilt-compensated
 so the vehicle holds altitude while it leans (u1 = m·g / (cos φ cos θ), as the offline run).
 
-Whatever the controller returns, what goes on the wire is finite and inside [−1, 1] / [0, 1].
+``rates`` (PX4 and ArduPilot): SET_ATTITUDE_TARGET with type_mask 128 (attitude ignored; body
+rates + thrust — the lowest level both autopilots accept over MAVLink). The controller's u is an
+Euler-rate setpoint; eq. (1) turns it into body rates at the current attitude, clamped to
+``rate_limit_rad_s``.
+
+Whatever the controller returns, what goes on the wire is finite and inside its limits.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
+from offboard.control.kinematics import body_rates_from_euler_rates
 from offboard.control.model import Vec3
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 
-__all__ = ["ActuatorOutput"]
+__all__ = ["ActuatorOutput", "OutputEncoder", "RatesOutput"]
+
+ATTITUDE_IGNORE = 128  # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+
+
+class OutputEncoder(Protocol):
+    def message(self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage: ...
+
+
+def tilt_compensated_thrust(hover_thrust: float, euler_rad: Vec3, max_factor: float = 2.0) -> float:
+    """Collective that holds altitude while leaning: hover / (cos φ cos θ), at most ``max_factor`` × hover."""
+    finite = math.isfinite(euler_rad[0]) and math.isfinite(euler_rad[1])
+    tilt = math.cos(euler_rad[0]) * math.cos(euler_rad[1]) if finite else 1.0
+    factor = max_factor if tilt < 1.0 / max_factor else 1.0 / tilt
+    return max(0.0, min(1.0, hover_thrust * factor))
 
 
 @dataclass(frozen=True, slots=True)
@@ -37,13 +58,40 @@ class ActuatorOutput:
         for x in u:
             c = x / self.u_scale
             out.append(0.0 if not math.isfinite(c) else max(-1.0, min(1.0, c)))
-        tilt = math.cos(euler_rad[0]) * math.cos(euler_rad[1]) if all(map(math.isfinite, euler_rad[:2])) else 1.0
-        factor = self.max_thrust_factor if tilt < 1.0 / self.max_thrust_factor else 1.0 / tilt
-        thrust = max(0.0, min(1.0, self.hover_thrust * factor))
+        thrust = tilt_compensated_thrust(self.hover_thrust, euler_rad, self.max_thrust_factor)
         return (out[0], out[1], out[2], thrust)
 
     def message(self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage:
         c = self.controls(u, euler_rad)
         return mavlink.MAVLink_set_actuator_control_target_message(
             time_usec, 0, target[0], target[1], [c[0], c[1], c[2], c[3], 0.0, 0.0, 0.0, 0.0]
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class RatesOutput:
+    rate_limit_rad_s: float  # the autopilot's own clamp (MC_*RATE_MAX, ATC_RATE_*_MAX; SIM_RATE_MAX here)
+    hover_thrust: float = 0.5
+    max_thrust_factor: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rate_limit_rad_s) and self.rate_limit_rad_s > 0):
+            raise ValueError(f"rate limit must be a finite number > 0, got {self.rate_limit_rad_s!r}")
+        if not 0 < self.hover_thrust < 1:
+            raise ValueError(f"hover thrust must be in (0, 1), got {self.hover_thrust!r}")
+
+    def body_rates(self, u: Vec3, euler_rad: Vec3) -> Vec3:
+        """Euler-rate setpoint → body rates (eq. 1), clamped; anything non-finite gives 0."""
+        if not all(math.isfinite(x) for x in (*u, *euler_rad)):
+            return (0.0, 0.0, 0.0)
+        p, q, r = body_rates_from_euler_rates(euler_rad, u)
+        lim = self.rate_limit_rad_s
+        return (max(-lim, min(lim, p)), max(-lim, min(lim, q)), max(-lim, min(lim, r)))
+
+    def message(self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage:
+        p, q, r = self.body_rates(u, euler_rad)
+        thrust = tilt_compensated_thrust(self.hover_thrust, euler_rad, self.max_thrust_factor)
+        return mavlink.MAVLink_set_attitude_target_message(
+            (time_usec // 1000) & 0xFFFFFFFF, target[0], target[1], ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0],
+            p, q, r, thrust,
         )

@@ -78,3 +78,17 @@ def test_a_real_time_bridge_is_refused_with_a_clear_error(start_bridge: Callable
 def test_unsupported_scenarios_exit_2(args: list[str], message: str) -> None:
     out = loopback(*args, timeout=60)
     assert out.returncode == 2 and message in out.stderr, out.stderr
+
+
+@pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
+def test_rates_output_flies_through_the_autopilots_rate_loop(flavour: str) -> None:
+    """The mode real autopilots take: body-rate setpoints (SET_ATTITUDE_TARGET mask 128) into the emulated
+    PX4/ArduPilot rate loop, whose 24 N authority, PI action and 500 Hz rate the controller only models."""
+    rep = report_of(loopback("--params", "flyable", "--ts", "0.01", "--output", "rates", "--flavour", flavour))
+    assert rep["diverged"] == {}
+    assert rep["loopback"]["output"] == {"mode": "rates", "tau_s": 0.05}
+    ndo, no_ndo = rep["variants"]["ndo"], rep["variants"]["no_ndo"]
+    for ax in ("roll", "pitch", "yaw"):
+        assert ndo[ax]["u_max_abs"] <= 3.5 + 1e-9  # rad/s: the rate limit
+        assert ndo[ax]["peak_8_20_deg"] < 1.0
+        assert no_ndo[ax]["peak_8_20_deg"] > 10 * ndo[ax]["peak_8_20_deg"]

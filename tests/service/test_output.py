@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from offboard.service.output import ActuatorOutput
+from offboard.service.output import ActuatorOutput, RatesOutput
 
 anything = st.floats(allow_nan=True, allow_infinity=True)
 
@@ -37,3 +37,19 @@ def test_bad_configuration_is_refused() -> None:
             ActuatorOutput(bad)
     with pytest.raises(ValueError):
         ActuatorOutput(24.0, hover_thrust=1.0)
+
+
+@given(u=st.tuples(anything, anything, anything), e=st.tuples(anything, anything, anything))
+def test_rate_setpoints_are_finite_and_clamped(u: tuple[float, float, float], e: tuple[float, float, float]) -> None:
+    out = RatesOutput(3.5)
+    rates = out.body_rates(u, e)
+    assert all(math.isfinite(x) and abs(x) <= 3.5 for x in rates)
+    msg = out.message(u, e, 0, (1, 1))
+    assert msg.type_mask == 128 and 0.0 <= msg.thrust <= 1.0
+
+
+def test_rates_are_euler_rates_turned_into_body_rates() -> None:
+    out = RatesOutput(3.5)
+    assert out.body_rates((0.1, -0.2, 0.3), (0.0, 0.0, 1.0)) == pytest.approx((0.1, -0.2, 0.3))
+    # rolled 90°: a yaw (Euler) rate is a pitch rate of the body, eq. (1)
+    assert out.body_rates((0.0, 0.0, 0.5), (math.pi / 2, 0.0, 0.0)) == pytest.approx((0.0, 0.5, 0.0), abs=1e-12)
