@@ -7,7 +7,7 @@ written (errata fixed, docs/paper-decisions.md E1–E4).
 Inputs per control sample (zero-order hold): u1 (collective thrust, N), u2, u3 (N) and u4
 (N·m). Each moment channel is saturated at ``u_limit`` (the paper's 24 N); rotor forces
 follow from the mixing F → u of Sec. II, and the rotor speeds Ω_j = sqrt(F_j/b) give the
-residual rotor speed Ω_r = −Ω1 + Ω2 − Ω3 + Ω4 of the gyroscopic term (E5).
+residual rotor speed Ω_r = −Ω1 + Ω2 − Ω3 + Ω4 of the gyroscopic term (E3).
 """
 
 from __future__ import annotations
