@@ -114,10 +114,12 @@ def _build_parser() -> argparse.ArgumentParser:
     )
     loop.add_argument(
         "--output",
-        choices=["actuator", "rates"],
+        choices=["actuator", "rates", "attitude"],
         default="actuator",
-        help="actuator: torque channels (the paper, bundled plant only); rates: body-rate setpoints (PX4/ArduPilot)",
+        help="actuator: torque channels (the paper, bundled plant only); rates: body-rate setpoints; "
+        "attitude: attitude setpoints (PX4/ArduPilot)",
     )
+    loop.add_argument("--att-gain", type=_positive_float, default=6.0, help="attitude: the autopilot's attitude P")
     loop.add_argument("--tau", type=_positive_float, default=0.05, help="rates: the rate loop time constant, s")
     loop.add_argument(
         "--compare-offline", action="store_true", help="also run offline and report the largest angle differences"
@@ -294,7 +296,7 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
             variants,
             flavour=args.flavour,
             connect=args.connect,
-            output=OutputMode(args.output, args.tau),
+            output=OutputMode(args.output, args.tau, args.att_gain),
             progress=bar.update if bar else None,
         )
     finally:
@@ -303,9 +305,17 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
     report = result.report()
     report["loopback"] = {
         "transport": "MAVLink 2 over UDP on 127.0.0.1: ATTITUDE in, "
-        + ("SET_ACTUATOR_CONTROL_TARGET" if args.output == "actuator" else "SET_ATTITUDE_TARGET (body rates)")
+        + {
+            "actuator": "SET_ACTUATOR_CONTROL_TARGET",
+            "rates": "SET_ATTITUDE_TARGET (body rates)",
+            "attitude": "SET_ATTITUDE_TARGET (quaternion)",
+        }[args.output]
         + " out",
-        "output": {"mode": args.output, "tau_s": args.tau if args.output == "rates" else None},
+        "output": {
+            "mode": args.output,
+            "tau_s": args.tau if args.output != "actuator" else None,
+            "att_gain": args.att_gain if args.output == "attitude" else None,
+        },
         "plant": args.connect or f"sim-bridge --lockstep --flavour {args.flavour} (started for this run)",
         "variants": {
             v: {"samples": s.samples, "resent": s.resent, "invalid_samples": s.invalid_samples,

@@ -16,7 +16,7 @@ from typing import Protocol
 from offboard.control.errors import ParameterError
 from offboard.control.vehicle import VehicleParams
 
-__all__ = ["PlantModel", "RateLoopModel", "TorqueModel", "Vec3"]
+__all__ = ["AttitudeLoopModel", "PlantModel", "RateLoopModel", "TorqueModel", "Vec3"]
 
 Vec3 = tuple[float, float, float]
 
@@ -125,3 +125,42 @@ class RateLoopModel:
             (2.0 - a[1]) * x2[1] + (a[1] - 1.0) * x1[1],
             (2.0 - a[2]) * x2[2] + (a[2] - 1.0) * x1[2],
         )
+
+
+class AttitudeLoopModel:
+    """The autopilot's attitude + rate loops as seen from above: Ξ̈ = ω_n²(u − Ξ) − 2ζω_n Ξ̇, u the angle setpoint.
+
+    Discretized like eqs. (8)–(9):
+
+        Ξ(k+2) = (2 − 2ζω_n T)·x2 + (2ζω_n T − 1 − ω_n² T²)·x1 + ω_n² T²·u(k) + d(k)
+
+    For a P attitude loop (gain K_a) over a first-order rate loop (τ): ω_n² = K_a/τ, 2ζω_n = 1/τ
+    (SIM_ATT_P = 6, τ = 0.05 s on the bundled plant: ω_n ≈ 11 rad/s, ζ ≈ 0.91).
+    """
+
+    __slots__ = ("_a1", "_a2", "_g", "_ts")
+
+    def __init__(self, omega_n_rad_s: float, zeta: float, ts_s: float) -> None:
+        if not ts_s > 0:
+            raise ParameterError(f"sampling time must be > 0 s, got {ts_s!r}")
+        if not (0 < omega_n_rad_s < float("inf")) or not (0 < zeta < float("inf")):
+            raise ParameterError(f"attitude-loop ω_n and ζ must be > 0, got {omega_n_rad_s!r}, {zeta!r}")
+        w2t2 = (omega_n_rad_s * ts_s) ** 2
+        c = 2.0 * zeta * omega_n_rad_s * ts_s
+        self._ts = ts_s
+        self._a1 = 2.0 - c
+        self._a2 = c - 1.0 - w2t2
+        self._g = (w2t2, w2t2, w2t2)
+
+    @property
+    def ts_s(self) -> float:
+        return self._ts
+
+    @property
+    def g(self) -> Vec3:
+        """g = ω_n² T² per axis."""
+        return self._g
+
+    def f(self, x1: Vec3, x2: Vec3, omega_r_rad_s: float) -> Vec3:
+        a1, a2 = self._a1, self._a2
+        return (a1 * x2[0] + a2 * x1[0], a1 * x2[1] + a2 * x1[1], a1 * x2[2] + a2 * x1[2])

@@ -28,13 +28,13 @@ import numpy as np
 from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput
 from offboard.control.design import ControllerDesign
 from offboard.control.errors import ControlError
-from offboard.control.model import PlantModel, RateLoopModel, TorqueModel, Vec3
+from offboard.control.model import AttitudeLoopModel, PlantModel, RateLoopModel, TorqueModel, Vec3
 from offboard.control.params import ParamSet
 from offboard.link.mavlink import mavlink
 from offboard.link.params import encode_param_value
 from offboard.link.session import AutopilotSession, LinkTimeoutError
 from offboard.service.loop import ControlLoop, LoopResult
-from offboard.service.output import ActuatorOutput, OutputEncoder, RatesOutput
+from offboard.service.output import ActuatorOutput, AttitudeOutput, OutputEncoder, RatesOutput
 from offboard.sim.experiment import ExperimentResult, run_experiment
 from offboard.sim.runner import VARIANTS, Trace
 from offboard.sim.scenario import Scenario
@@ -48,7 +48,8 @@ M = mavlink
 UNSATURATED_U_SCALE = 1e6  # SIM_U_MAX when the scenario has no limit (the largest the plant accepts)
 _DIST_TYPE = {"zero": 0, "paper": 2}
 _DIST_UNIT = {"torque": 0, "acceleration": 1, "channel": 2}
-OUTPUT_MODES = ("actuator", "rates")
+OUTPUT_MODES = ("actuator", "rates", "attitude")
+TILT_LIMIT_RAD = math.radians(45.0)  # attitude mode: the largest roll/pitch setpoint sent
 INNER_LOOP_HZ = 500.0  # the bundled autopilot's attitude/rate loops in rates mode, like PX4's
 RATE_LIMIT_RAD_S = 3.5  # SIM_RATE_MAX: the autopilot clamps body-rate setpoints here
 
@@ -58,13 +59,26 @@ class OutputMode:
     """How the controller commands the vehicle: ``actuator`` (torque channels, the paper) or ``rates``."""
 
     name: str = "actuator"
-    tau_s: float = 0.05  # rates: the rate loop's time constant (1/SIM_RATE_P = 1/20 s on the bundled plant)
+    tau_s: float = 0.05  # rates, attitude: the rate loop's time constant (1/SIM_RATE_P = 1/20 s here)
+    att_gain: float = 6.0  # attitude: the autopilot's attitude P gain (SIM_ATT_P; PX4 MC_ROLL_P is 6.5)
+
+    @property
+    def omega_n_rad_s(self) -> float:
+        """Attitude mode: P attitude loop over a first-order rate loop, ω_n² = K_a/τ."""
+        return math.sqrt(self.att_gain / self.tau_s)
+
+    @property
+    def zeta(self) -> float:
+        """Attitude mode: 2ζω_n = 1/τ."""
+        return 1.0 / (2.0 * self.tau_s * self.omega_n_rad_s)
 
     def __post_init__(self) -> None:
         if self.name not in OUTPUT_MODES:
             raise LoopbackError(f"output mode must be one of {', '.join(OUTPUT_MODES)}, got {self.name!r}")
         if not (math.isfinite(self.tau_s) and self.tau_s > 0):
             raise LoopbackError(f"rate-loop time constant must be > 0 s, got {self.tau_s!r}")
+        if not (math.isfinite(self.att_gain) and self.att_gain > 0):
+            raise LoopbackError(f"attitude gain must be > 0, got {self.att_gain!r}")
 
 
 class LoopbackError(ControlError):
@@ -101,7 +115,7 @@ def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str, mode: Output
     if not 0.0002 <= ts <= 0.02:
         raise LoopbackError(f"loopback needs 0.2 ms <= ts <= 20 ms (the plant's SIM_TS range), got {ts:g} s")
     plant_ts, inner_hz = ts, min(INNER_LOOP_HZ, 1.0 / ts)
-    if mode.name == "rates":  # the autopilot's loops run faster than the link, as on a real vehicle
+    if mode.name != "actuator":  # the autopilot's loops run faster than the link, as on a real vehicle
         steps = round(ts / 0.001)
         plant_ts = ts / steps if steps >= 1 and abs(steps * 0.001 - ts) < 1e-12 else ts
         inner_hz = min(INNER_LOOP_HZ, 1.0 / plant_ts)
@@ -133,8 +147,10 @@ def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str, mode: Output
         ("SIM_INIT_YAW", deg[2]),
         ("SIM_ARM_TILT", 90.0),  # the experiment starts tilted on purpose
     ]
-    if mode.name == "rates":
+    if mode.name != "actuator":
         params.append(("SIM_RATE_MAX", RATE_LIMIT_RAD_S))
+    if mode.name == "attitude":
+        params.append(("SIM_ATT_P", mode.att_gain))
     if flavour == "px4":
         params.append(("COM_OF_LOSS_T", 1.0))
     else:  # thrust is thrust (not a climb rate), like PX4's, so one encoder serves both
@@ -246,6 +262,11 @@ async def _fly_variant(
         model = RateLoopModel(mode.tau_s, ts)
         u_limit = (RATE_LIMIT_RAD_S,) * 3
         output = RatesOutput(RATE_LIMIT_RAD_S, hover_thrust=hover_thrust)
+    elif mode.name == "attitude":
+        # u is a ZYX Euler-angle setpoint (rad), tilt-limited; yaw is free
+        model = AttitudeLoopModel(mode.omega_n_rad_s, mode.zeta, ts)
+        u_limit = (TILT_LIMIT_RAD, TILT_LIMIT_RAD, math.inf)
+        output = AttitudeOutput(TILT_LIMIT_RAD, hover_thrust=hover_thrust)
     else:
         model = TorqueModel(believed, ts)
         # the plant cannot take more than SIM_U_MAX: an "unsaturated" run is limited there, and the

@@ -10,6 +10,9 @@ rates + thrust — the lowest level both autopilots accept over MAVLink). The co
 Euler-rate setpoint; eq. (1) turns it into body rates at the current attitude, clamped to
 ``rate_limit_rad_s``.
 
+``attitude`` (PX4 and ArduPilot): SET_ATTITUDE_TARGET with type_mask 7 (quaternion + thrust); the
+controller's u is a ZYX Euler-angle setpoint, tilt-limited at ``tilt_limit_rad``.
+
 Whatever the controller returns, what goes on the wire is finite and inside its limits.
 """
 
@@ -21,11 +24,13 @@ from typing import Protocol
 
 from offboard.control.kinematics import body_rates_from_euler_rates
 from offboard.control.model import Vec3
+from offboard.link.frames import quat_from_euler
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 
-__all__ = ["ActuatorOutput", "OutputEncoder", "RatesOutput"]
+__all__ = ["ActuatorOutput", "AttitudeOutput", "OutputEncoder", "RatesOutput"]
 
 ATTITUDE_IGNORE = 128  # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+RATES_IGNORE = 7  # roll, pitch and yaw rates ignored: quaternion + thrust
 
 
 class OutputEncoder(Protocol):
@@ -94,4 +99,30 @@ class RatesOutput:
         return mavlink.MAVLink_set_attitude_target_message(
             (time_usec // 1000) & 0xFFFFFFFF, target[0], target[1], ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0],
             p, q, r, thrust,
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class AttitudeOutput:
+    tilt_limit_rad: float = math.radians(45.0)
+    hover_thrust: float = 0.5
+    max_thrust_factor: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not 0 < self.tilt_limit_rad < math.pi / 2:
+            raise ValueError(f"tilt limit must be in (0, 90°), got {self.tilt_limit_rad!r} rad")
+        if not 0 < self.hover_thrust < 1:
+            raise ValueError(f"hover thrust must be in (0, 1), got {self.hover_thrust!r}")
+
+    def angles(self, u: Vec3) -> Vec3:
+        """Roll and pitch clamped to the tilt limit, yaw wrapped; non-finite values give level (0)."""
+        lim = self.tilt_limit_rad
+        r, p, y = (x if math.isfinite(x) else 0.0 for x in u)
+        return (max(-lim, min(lim, r)), max(-lim, min(lim, p)), math.remainder(y, 2.0 * math.pi))
+
+    def message(self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage:
+        q = quat_from_euler(*self.angles(u))
+        thrust = tilt_compensated_thrust(self.hover_thrust, euler_rad, self.max_thrust_factor)
+        return mavlink.MAVLink_set_attitude_target_message(
+            (time_usec // 1000) & 0xFFFFFFFF, target[0], target[1], RATES_IGNORE, list(q), 0.0, 0.0, 0.0, thrust
         )

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.design import DesignSpec, design_controller
 from offboard.control.errors import ParameterError
-from offboard.control.model import RateLoopModel
+from offboard.control.model import AttitudeLoopModel, RateLoopModel
 
 finite = st.floats(-3.0, 3.0)
 
@@ -51,3 +51,22 @@ def test_bad_time_constants_are_refused() -> None:
             RateLoopModel(bad, 0.01)  # type: ignore[arg-type]
     with pytest.raises(ParameterError):
         RateLoopModel(0.05, 0.0)
+
+
+@given(x=finite, rate=finite, u=finite, wn=st.floats(2.0, 30.0), zeta=st.floats(0.3, 1.5))
+def test_attitude_model_predicts_its_discretized_second_order_loop(
+    x: float, rate: float, u: float, wn: float, zeta: float
+) -> None:
+    ts = 0.01
+    m = AttitudeLoopModel(wn, zeta, ts)
+    x2 = x + ts * rate
+    rate_next = rate + ts * (wn * wn * (u - x) - 2 * zeta * wn * rate)
+    x3 = x2 + ts * rate_next
+    pred = m.f((x, x, x), (x2, x2, x2), 0.0)[1] + m.g[1] * u
+    assert pred == pytest.approx(x3, abs=1e-12)
+
+
+def test_attitude_model_refuses_bad_loops() -> None:
+    for wn, zeta in ((0.0, 1.0), (10.0, 0.0), (math.inf, 1.0)):
+        with pytest.raises(ParameterError):
+            AttitudeLoopModel(wn, zeta, 0.01)

@@ -86,9 +86,21 @@ def test_rates_output_flies_through_the_autopilots_rate_loop(flavour: str) -> No
     PX4/ArduPilot rate loop, whose 24 N authority, PI action and 500 Hz rate the controller only models."""
     rep = report_of(loopback("--params", "flyable", "--ts", "0.01", "--output", "rates", "--flavour", flavour))
     assert rep["diverged"] == {}
-    assert rep["loopback"]["output"] == {"mode": "rates", "tau_s": 0.05}
+    assert rep["loopback"]["output"] == {"mode": "rates", "tau_s": 0.05, "att_gain": None}
     ndo, no_ndo = rep["variants"]["ndo"], rep["variants"]["no_ndo"]
     for ax in ("roll", "pitch", "yaw"):
         assert ndo[ax]["u_max_abs"] <= 3.5 + 1e-9  # rad/s: the rate limit
         assert ndo[ax]["peak_8_20_deg"] < 1.0
         assert no_ndo[ax]["peak_8_20_deg"] > 10 * ndo[ax]["peak_8_20_deg"]
+
+
+def test_attitude_output_flies_through_the_autopilots_attitude_loop() -> None:
+    """Quaternion setpoints (mask 7) into the emulated attitude P + rate PI loops, modelled as second order."""
+    rep = report_of(loopback("--params", "flyable", "--ts", "0.01", "--output", "attitude", "--flavour", "ardupilot"))
+    assert rep["diverged"] == {}
+    assert rep["loopback"]["output"]["mode"] == "attitude"
+    ndo, no_ndo = rep["variants"]["ndo"], rep["variants"]["no_ndo"]
+    for ax in ("roll", "pitch", "yaw"):
+        assert ndo[ax]["peak_8_20_deg"] < 1.0
+        assert no_ndo[ax]["peak_8_20_deg"] > 10 * ndo[ax]["peak_8_20_deg"]
+    assert max(ndo[ax]["u_max_abs"] for ax in ("roll", "pitch")) <= 0.785  # rad: the 45° tilt limit

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from offboard.service.output import ActuatorOutput, RatesOutput
+from offboard.service.output import ActuatorOutput, AttitudeOutput, RatesOutput
 
 anything = st.floats(allow_nan=True, allow_infinity=True)
 
@@ -53,3 +53,15 @@ def test_rates_are_euler_rates_turned_into_body_rates() -> None:
     assert out.body_rates((0.1, -0.2, 0.3), (0.0, 0.0, 1.0)) == pytest.approx((0.1, -0.2, 0.3))
     # rolled 90°: a yaw (Euler) rate is a pitch rate of the body, eq. (1)
     assert out.body_rates((0.0, 0.0, 0.5), (math.pi / 2, 0.0, 0.0)) == pytest.approx((0.0, 0.5, 0.0), abs=1e-12)
+
+
+@given(u=st.tuples(anything, anything, anything), e=st.tuples(anything, anything, anything))
+def test_attitude_setpoints_are_unit_quaternions_within_the_tilt_limit(
+    u: tuple[float, float, float], e: tuple[float, float, float]
+) -> None:
+    out = AttitudeOutput(math.radians(45))
+    r, p, y = out.angles(u)
+    assert abs(r) <= math.radians(45) and abs(p) <= math.radians(45) and abs(y) <= math.pi
+    msg = out.message(u, e, 0, (1, 1))
+    assert msg.type_mask == 7 and math.isclose(sum(c * c for c in msg.q), 1.0, rel_tol=1e-9)
+    assert 0.0 <= msg.thrust <= 1.0
