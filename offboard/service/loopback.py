@@ -2,11 +2,13 @@
 
 The same three variants as ``offboard simulate``, but every sample crosses real UDP sockets on
 127.0.0.1 as MAVLink 2 bytes: sim-bridge (``--lockstep``, PX4- or ArduPilot-like) sends
-ATTITUDE, the controller answers with SET_ACTUATOR_CONTROL_TARGET, the plant advances one
-sample. Everything the run depends on is set over MAVLink parameters (vehicle, limits,
-initial state, disturbance, sampling time), so it also runs against a bridge started by hand
-(``connect``). Per variant: disarm, reset the plant, stream setpoints, enter OFFBOARD / GUIDED
-(confirmed from HEARTBEAT), arm — the disturbance clock starts at arming, the offline run's t = 0.
+ATTITUDE, the controller answers — with SET_ACTUATOR_CONTROL_TARGET (``actuator``, the paper's
+torque loop), or through the autopilot's own loops with body-rate or attitude setpoints
+(``rates`` / ``attitude``, :class:`OutputMode`) — and the plant advances one sample.
+Everything the run depends on is set over MAVLink parameters (vehicle, limits, initial state,
+disturbance, sampling time), so it also runs against a bridge started by hand (``connect``).
+Per variant: disarm, reset the plant, stream setpoints, enter OFFBOARD / GUIDED (confirmed from
+HEARTBEAT), arm — the disturbance clock starts at arming, the offline run's t = 0.
 
 What differs from the offline run, on purpose (it is what a real link has): float32 fields,
 body rates converted back to Euler rates (eq. 1), and no Ω_r (MAVLink does not carry it, so
