@@ -337,7 +337,7 @@ async def _wait_for_bridge(session: AutopilotSession, proc: subprocess.Popen[byt
         except LinkTimeoutError:
             if proc is not None and proc.poll() is not None:
                 raise LoopbackError(f"sim-bridge exited with code {proc.returncode} before it spoke") from None
-    await session.wait_heartbeat(0.1)
+    raise LoopbackError(f"no HEARTBEAT from an autopilot on {session.link.url} within 15 s")
 
 
 async def _run(
