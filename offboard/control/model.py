@@ -37,6 +37,11 @@ class PlantModel(Protocol):
         ...
 
 
+def _check_ts(ts_s: float) -> None:
+    if not ts_s > 0:
+        raise ParameterError(f"sampling time must be > 0 s, got {ts_s!r}")
+
+
 class TorqueModel:
     """Appendix A: moment channels u2, u3 (N) and u4 (N·m) drive the rigid body (eqs. A.2–A.7).
 
@@ -48,8 +53,7 @@ class TorqueModel:
     __slots__ = ("_drag", "_g", "_gyro", "_inertia_coupling", "_ts")
 
     def __init__(self, vehicle: VehicleParams, ts_s: float) -> None:
-        if not ts_s > 0:
-            raise ParameterError(f"sampling time must be > 0 s, got {ts_s!r}")
+        _check_ts(ts_s)
         v = vehicle
         ix, iy, iz = v.inertia_kg_m2
         k4, k5, k6 = v.k_rot
@@ -83,7 +87,34 @@ class TorqueModel:
         return (f_roll, f_pitch, f_yaw)
 
 
-class RateLoopModel:
+class _LinearLoopModel:
+    """Per axis, Ξ(k+2) = a1·x2 + a2·x1 + g·u(k) + d(k): the inner loops of an autopilot, seen from above.
+
+    Ω_r does not enter: the autopilot's own loops absorb the gyroscopic term (the NDO lumps what is left).
+    """
+
+    __slots__ = ("_a1", "_a2", "_g", "_ts")
+
+    def __init__(self, ts_s: float, a1: Vec3, a2: Vec3, g: Vec3) -> None:
+        self._ts = ts_s
+        self._a1 = a1
+        self._a2 = a2
+        self._g = g
+
+    @property
+    def ts_s(self) -> float:
+        return self._ts
+
+    @property
+    def g(self) -> Vec3:
+        return self._g
+
+    def f(self, x1: Vec3, x2: Vec3, omega_r_rad_s: float) -> Vec3:
+        a1, a2 = self._a1, self._a2
+        return (a1[0] * x2[0] + a2[0] * x1[0], a1[1] * x2[1] + a2[1] * x1[1], a1[2] * x2[2] + a2[2] * x1[2])
+
+
+class RateLoopModel(_LinearLoopModel):
     """The autopilot's rate loop as seen from above: Ξ̈ = (u − Ξ̇)/τ per axis, u the Euler-rate setpoint.
 
     Discretized the way eqs. (8)–(9) are (forward differences, x2 = Ξ(k+1)):
@@ -92,42 +123,27 @@ class RateLoopModel:
 
     so the law (24), the pre-controller and the NDO carry over unchanged; the NDO lumps into d
     whatever the first-order picture misses (the rate loop's integrator and saturation, external
-    torques, couplings). τ is a parameter: ≈ 1/P of the rate loop (1/SIM_RATE_P on the bundled
-    plant; measured in tests/service/test_rates_mode.py).
+    torques, couplings). τ is a parameter: ≈ 1/P of the rate loop (1/SIM_RATE_P = 0.05 s on the
+    bundled plant; not yet identified from data).
     """
 
-    __slots__ = ("_a", "_g", "_ts")
+    __slots__ = ()
 
     def __init__(self, tau_s: float | Vec3, ts_s: float) -> None:
         taus = (tau_s, tau_s, tau_s) if isinstance(tau_s, int | float) else tuple(tau_s)
-        if not ts_s > 0:
-            raise ParameterError(f"sampling time must be > 0 s, got {ts_s!r}")
+        _check_ts(ts_s)
         if len(taus) != 3 or not all(t > 0 and t < float("inf") for t in taus):
             raise ParameterError(f"rate-loop time constant must be > 0 s (one or three values), got {tau_s!r}")
-        self._ts = ts_s
-        self._a = (ts_s / taus[0], ts_s / taus[1], ts_s / taus[2])
-        self._g = (ts_s * self._a[0], ts_s * self._a[1], ts_s * self._a[2])
-
-    @property
-    def ts_s(self) -> float:
-        return self._ts
-
-    @property
-    def g(self) -> Vec3:
-        """g = T²/τ per axis."""
-        return self._g
-
-    def f(self, x1: Vec3, x2: Vec3, omega_r_rad_s: float) -> Vec3:
-        """f = (2 − T/τ)·x2 + (T/τ − 1)·x1 (Ω_r does not enter: the rate loop absorbs the gyroscopic term)."""
-        a = self._a
-        return (
-            (2.0 - a[0]) * x2[0] + (a[0] - 1.0) * x1[0],
-            (2.0 - a[1]) * x2[1] + (a[1] - 1.0) * x1[1],
-            (2.0 - a[2]) * x2[2] + (a[2] - 1.0) * x1[2],
+        a = (ts_s / taus[0], ts_s / taus[1], ts_s / taus[2])
+        super().__init__(
+            ts_s,
+            (2.0 - a[0], 2.0 - a[1], 2.0 - a[2]),
+            (a[0] - 1.0, a[1] - 1.0, a[2] - 1.0),
+            (ts_s * a[0], ts_s * a[1], ts_s * a[2]),  # T²/τ
         )
 
 
-class AttitudeLoopModel:
+class AttitudeLoopModel(_LinearLoopModel):
     """The autopilot's attitude + rate loops as seen from above: Ξ̈ = ω_n²(u − Ξ) − 2ζω_n Ξ̇, u the angle setpoint.
 
     Discretized like eqs. (8)–(9):
@@ -138,29 +154,12 @@ class AttitudeLoopModel:
     (SIM_ATT_P = 6, τ = 0.05 s on the bundled plant: ω_n ≈ 11 rad/s, ζ ≈ 0.91).
     """
 
-    __slots__ = ("_a1", "_a2", "_g", "_ts")
+    __slots__ = ()
 
     def __init__(self, omega_n_rad_s: float, zeta: float, ts_s: float) -> None:
-        if not ts_s > 0:
-            raise ParameterError(f"sampling time must be > 0 s, got {ts_s!r}")
+        _check_ts(ts_s)
         if not (0 < omega_n_rad_s < float("inf")) or not (0 < zeta < float("inf")):
             raise ParameterError(f"attitude-loop ω_n and ζ must be > 0, got {omega_n_rad_s!r}, {zeta!r}")
         w2t2 = (omega_n_rad_s * ts_s) ** 2
         c = 2.0 * zeta * omega_n_rad_s * ts_s
-        self._ts = ts_s
-        self._a1 = 2.0 - c
-        self._a2 = c - 1.0 - w2t2
-        self._g = (w2t2, w2t2, w2t2)
-
-    @property
-    def ts_s(self) -> float:
-        return self._ts
-
-    @property
-    def g(self) -> Vec3:
-        """g = ω_n² T² per axis."""
-        return self._g
-
-    def f(self, x1: Vec3, x2: Vec3, omega_r_rad_s: float) -> Vec3:
-        a1, a2 = self._a1, self._a2
-        return (a1 * x2[0] + a2 * x1[0], a1 * x2[1] + a2 * x1[1], a1 * x2[2] + a2 * x1[2])
+        super().__init__(ts_s, (2.0 - c,) * 3, (c - 1.0 - w2t2,) * 3, (w2t2,) * 3)
