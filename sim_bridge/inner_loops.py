@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from offboard.control.kinematics import body_rates_from_euler_rates, euler_rates_from_body_rates
+from offboard.control.kinematics import body_rates_from_euler_rates, euler_accel_from_body_accel
 from offboard.control.model import Vec3
 from offboard.link.frames import Quat, quat_from_euler, quat_mul
 
@@ -75,10 +75,7 @@ class InnerLoops:
             d_omega = (omega[a] - prev[a]) / dt if dt > 0 else 0.0
             alpha_b[a] = gains.rate_p * errs[a] + gains.rate_i * self._integ[a] - gains.rate_d * d_omega
         try:
-            tdot = _tdot_times_rates(euler, euler_rate)
-            accel = euler_rates_from_body_rates(
-                euler, (alpha_b[0] - tdot[0], alpha_b[1] - tdot[1], alpha_b[2] - tdot[2])
-            )
+            accel = euler_accel_from_body_accel(euler, euler_rate, (alpha_b[0], alpha_b[1], alpha_b[2]))
         except ValueError:  # gimbal lock: fall back to the body demand
             accel = (alpha_b[0], alpha_b[1], alpha_b[2])
         lim = gains.u_max
@@ -90,15 +87,3 @@ class InnerLoops:
             out[a] = max(-lim, min(lim, u)) if math.isfinite(u) else 0.0
         return (out[0], out[1], out[2])
 
-
-def _tdot_times_rates(euler: Vec3, euler_rate: Vec3) -> Vec3:
-    """Ṫ(φ, θ)·Ξ̇, the part of ω̇ = T Ξ̈ + Ṫ Ξ̇ that the Euler rates alone produce (eq. 1 differentiated)."""
-    phi, theta, _ = euler
-    dphi, dtheta, dpsi = euler_rate
-    sphi, cphi = math.sin(phi), math.cos(phi)
-    sth, cth = math.sin(theta), math.cos(theta)
-    return (
-        -cth * dtheta * dpsi,
-        -sphi * dphi * dtheta + (cphi * cth * dphi - sphi * sth * dtheta) * dpsi,
-        -cphi * dphi * dtheta + (-sphi * cth * dphi - cphi * sth * dtheta) * dpsi,
-    )

@@ -10,7 +10,13 @@ import math
 
 from offboard.control.model import Vec3
 
-__all__ = ["body_rates_from_euler_rates", "euler_rates_from_body_rates", "wrap_pi"]
+__all__ = [
+    "body_rate_coupling",
+    "body_rates_from_euler_rates",
+    "euler_accel_from_body_accel",
+    "euler_rates_from_body_rates",
+    "wrap_pi",
+]
 
 
 def body_rates_from_euler_rates(euler_rad: Vec3, euler_rate_rad_s: Vec3) -> Vec3:
@@ -40,6 +46,25 @@ def euler_rates_from_body_rates(euler_rad: Vec3, body_rate_rad_s: Vec3) -> Vec3:
         cphi * q - sphi * r,
         (sphi * q + cphi * r) / cth,
     )
+
+
+def body_rate_coupling(euler: Vec3, euler_rate: Vec3) -> Vec3:
+    """Ṫ(φ, θ)·Ξ̇: the part of ω̇ = T Ξ̈ + Ṫ Ξ̇ that the Euler rates alone produce (eq. 1 differentiated)."""
+    phi, theta, _ = euler
+    dphi, dtheta, dpsi = euler_rate
+    sphi, cphi = math.sin(phi), math.cos(phi)
+    sth, cth = math.sin(theta), math.cos(theta)
+    return (
+        -cth * dtheta * dpsi,
+        -sphi * dphi * dtheta + (cphi * cth * dphi - sphi * sth * dtheta) * dpsi,
+        -cphi * dphi * dtheta + (-sphi * cth * dphi - cphi * sth * dtheta) * dpsi,
+    )
+
+
+def euler_accel_from_body_accel(euler_rad: Vec3, euler_rate_rad_s: Vec3, body_accel: Vec3) -> Vec3:
+    """Ξ̈ = T⁻¹(ω̇ − Ṫ Ξ̇): the Euler-angle acceleration that gives the body acceleration ω̇ (eq. 1, d/dt)."""
+    c = body_rate_coupling(euler_rad, euler_rate_rad_s)
+    return euler_rates_from_body_rates(euler_rad, (body_accel[0] - c[0], body_accel[1] - c[1], body_accel[2] - c[2]))
 
 
 def wrap_pi(angle_rad: float) -> float:

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from offboard.control.kinematics import body_rates_from_euler_rates
-from sim_bridge.inner_loops import Gains, InnerLoops, _tdot_times_rates
+from offboard.control.kinematics import body_rate_coupling, body_rates_from_euler_rates
+from sim_bridge.inner_loops import Gains, InnerLoops
 
 angle = st.floats(-1.2, 1.2)
 rate = st.floats(-2.0, 2.0)
@@ -23,7 +23,7 @@ def test_moments_produce_the_demanded_body_acceleration(
     euler_accel = tuple(u[a] * arm[a] / inertia[a] for a in range(3))
     # ω̇ = T Ξ̈ + Ṫ Ξ̇ must be the PID's demand P (ω_sp − ω)
     t_xi = body_rates_from_euler_rates(e, euler_accel)  # type: ignore[arg-type]
-    tdot = _tdot_times_rates(e, r)
+    tdot = body_rate_coupling(e, r)
     omega = body_rates_from_euler_rates(e, r)
     for a in range(3):
         assert t_xi[a] + tdot[a] == pytest.approx(20.0 * (sp[a] - omega[a]), abs=1e-6, rel=1e-9)
@@ -36,5 +36,5 @@ def test_tdot_is_the_derivative_of_eq1() -> None:
     w1 = body_rates_from_euler_rates(e, r)
     w2 = body_rates_from_euler_rates(e2, r)  # type: ignore[arg-type]
     numeric = [(w2[i] - w1[i]) / h for i in range(3)]
-    assert numeric == pytest.approx(list(_tdot_times_rates(e, r)), abs=1e-5)
+    assert numeric == pytest.approx(list(body_rate_coupling(e, r)), abs=1e-5)
 
