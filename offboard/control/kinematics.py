@@ -15,6 +15,7 @@ __all__ = [
     "body_rates_from_euler_rates",
     "euler_accel_from_body_accel",
     "euler_rates_from_body_rates",
+    "largest_angle_rad",
     "wrap_pi",
 ]
 
@@ -65,6 +66,11 @@ def euler_accel_from_body_accel(euler_rad: Vec3, euler_rate_rad_s: Vec3, body_ac
     """Ξ̈ = T⁻¹(ω̇ − Ṫ Ξ̇): the Euler-angle acceleration that gives the body acceleration ω̇ (eq. 1, d/dt)."""
     c = body_rate_coupling(euler_rad, euler_rate_rad_s)
     return euler_rates_from_body_rates(euler_rad, (body_accel[0] - c[0], body_accel[1] - c[1], body_accel[2] - c[2]))
+
+
+def largest_angle_rad(euler_rad: Vec3) -> float:
+    """max(|φ|, |θ|, |ψ| wrapped to ±π): how far the attitude is from level, for divergence checks."""
+    return max(abs(euler_rad[0]), abs(euler_rad[1]), abs(math.remainder(euler_rad[2], 2.0 * math.pi)))
 
 
 def wrap_pi(angle_rad: float) -> float:

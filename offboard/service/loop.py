@@ -20,7 +20,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput
-from offboard.control.kinematics import euler_rates_from_body_rates
+from offboard.control.kinematics import euler_rates_from_body_rates, largest_angle_rad
 from offboard.control.model import Vec3
 from offboard.link.mavlink import MAVLinkMessage
 from offboard.link.session import AutopilotSession
@@ -144,12 +144,10 @@ class ControlLoop:
         t = k * ts
         meas = measurement_from_attitude(msg)
         ang = meas.euler_rad
-        if all(math.isfinite(a) for a in ang):
-            worst = max(abs(ang[0]), abs(ang[1]), abs(math.remainder(ang[2], 2.0 * math.pi)))
-            if worst > self._limit_rad:
-                self._diverged = (t, f"an angle left ±{self._divergence_deg:g}° at t = {t:.3f} s")
-                self._finish()
-                return
+        if all(math.isfinite(a) for a in ang) and largest_angle_rad(ang) > self._limit_rad:
+            self._diverged = (t, f"an angle left ±{self._divergence_deg:g}° at t = {t:.3f} s")
+            self._finish()
+            return
         if k == 0 and self._bumpless:
             self._controller.engage(meas)
         known = self._known(t) if self._known is not None else None

@@ -35,10 +35,10 @@ from offboard.control.params import ParamSet
 from offboard.link.mavlink import mavlink
 from offboard.link.params import encode_param_value
 from offboard.link.session import AutopilotSession, LinkTimeoutError
-from offboard.service.loop import ControlLoop, LoopResult
+from offboard.service.loop import ControlLoop
 from offboard.service.output import ActuatorOutput, AttitudeOutput, OutputEncoder, RatesOutput
 from offboard.sim.experiment import ExperimentResult, run_experiment
-from offboard.sim.runner import VARIANTS, Trace
+from offboard.sim.runner import VARIANTS, Trace, TraceRecorder
 from offboard.sim.scenario import Scenario
 from sim_bridge.disturbance import to_angular_acceleration
 
@@ -200,51 +200,6 @@ async def _stream_and_engage(session: AutopilotSession, output: OutputEncoder, e
     await session.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
 
 
-class _Recorder:
-    def __init__(self, ts: float, scenario: Scenario, d_to_accel_believed: Vec3) -> None:
-        self.ts = ts
-        self.profile = scenario.profile()
-        self.inv_t2 = 1.0 / (ts * ts)
-        self.conv = d_to_accel_believed
-        self.rows: list[tuple[float, ...]] = []
-
-    def __call__(self, k: int, meas: AttitudeMeasurement, out: ControlOutput) -> None:
-        t = k * self.ts
-        dh = out.d_hat
-        c = self.conv
-        self.rows.append(
-            (
-                t,
-                *meas.euler_rad,
-                *meas.euler_rate_rad_s,
-                *self.profile(t),
-                dh[0] * self.inv_t2 / c[0],
-                dh[1] * self.inv_t2 / c[1],
-                dh[2] * self.inv_t2 / c[2],
-                *out.u,
-                *out.u_demand,
-                *(float(s) for s in out.saturated),
-            )
-        )
-
-    def trace(self, variant: str, result: LoopResult) -> Trace:
-        a = np.asarray(self.rows, dtype=np.float64).reshape(-1, 22)
-        return Trace(
-            variant=variant,
-            t_s=a[:, 0].copy(),
-            euler_rad=a[:, 1:4].copy(),
-            euler_rate_rad_s=a[:, 4:7].copy(),
-            d_true=a[:, 7:10].copy(),
-            d_hat=a[:, 10:13].copy(),
-            u=a[:, 13:16].copy(),
-            u_demand=a[:, 16:19].copy(),
-            saturated=a[:, 19:22] > 0.5,
-            diverged=result.diverged_at_s is not None,
-            diverged_at_s=result.diverged_at_s,
-            divergence_reason=result.divergence_reason,
-        )
-
-
 async def _fly_variant(
     session: AutopilotSession,
     pset: ParamSet,
@@ -293,12 +248,12 @@ async def _fly_variant(
         d = profile(t)
         return (d[0] * conv_true[0], d[1] * conv_true[1], d[2] * conv_true[2])
 
-    recorder = _Recorder(ts, scenario, to_angular_acceleration(scenario.disturbance_unit, believed))
+    recorder = TraceRecorder(ts, profile, to_angular_acceleration(scenario.disturbance_unit, believed))
     n = scenario.n_samples
     report_every = max(1, n // 100)
 
     def record(k: int, meas: AttitudeMeasurement, out: ControlOutput) -> None:
-        recorder(k, meas, out)
+        recorder.record(k, meas, out)
         if progress is not None and (k + 1) % report_every == 0:
             progress(report_every)
 
@@ -325,7 +280,7 @@ async def _fly_variant(
     wall = asyncio.get_running_loop().time() - t0
     await session.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)
     stats = LoopbackStats(result.samples, result.resent, result.invalid_samples, wall)
-    return recorder.trace(variant, result), stats
+    return recorder.trace(variant, result.diverged_at_s, result.divergence_reason), stats
 
 
 async def _wait_for_bridge(session: AutopilotSession, proc: subprocess.Popen[bytes] | None) -> None:

@@ -14,15 +14,16 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from offboard.control.controller import AttitudeController, AttitudeMeasurement, DisturbanceSource
+from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput, DisturbanceSource
 from offboard.control.design import ControllerDesign
-from offboard.control.model import TorqueModel
+from offboard.control.kinematics import largest_angle_rad
+from offboard.control.model import TorqueModel, Vec3
 from offboard.control.params import ParamSet
 from offboard.sim.scenario import Scenario
-from sim_bridge.disturbance import to_angular_acceleration
+from sim_bridge.disturbance import Profile, to_angular_acceleration
 from sim_bridge.dynamics import QuadrotorPlant
 
-__all__ = ["VARIANTS", "Trace", "run_variant"]
+__all__ = ["VARIANTS", "Trace", "TraceRecorder", "run_variant"]
 
 VARIANTS: dict[str, DisturbanceSource] = {"ndo": "ndo", "no_ndo": "none", "full_info": "known"}
 FloatArray = npt.NDArray[np.float64]
@@ -53,6 +54,53 @@ class Trace:
         return e
 
 
+class TraceRecorder:
+    """Collects one run's samples into a :class:`Trace` (offline here, over MAVLink in the loopback)."""
+
+    def __init__(self, ts_s: float, profile: Profile, d_to_accel_believed: Vec3) -> None:
+        self._ts = ts_s
+        self._profile = profile
+        self._inv_t2 = 1.0 / (ts_s * ts_s)
+        self._conv = d_to_accel_believed
+        self._rows: list[tuple[float, ...]] = []
+
+    def record(self, k: int, meas: AttitudeMeasurement, out: ControlOutput) -> None:
+        """Sample k: the measurement, the true disturbance, and d̂ in the profile's unit (controller's model)."""
+        t = k * self._ts
+        dh, c, s = out.d_hat, self._conv, self._inv_t2
+        self._rows.append(
+            (
+                t,
+                *meas.euler_rad,
+                *meas.euler_rate_rad_s,
+                *self._profile(t),
+                dh[0] * s / c[0],
+                dh[1] * s / c[1],
+                dh[2] * s / c[2],
+                *out.u,
+                *out.u_demand,
+                *(float(x) for x in out.saturated),
+            )
+        )
+
+    def trace(self, variant: str, diverged_at_s: float | None, reason: str | None) -> Trace:
+        a = np.asarray(self._rows, dtype=np.float64).reshape(-1, 22)
+        return Trace(
+            variant=variant,
+            t_s=a[:, 0].copy(),
+            euler_rad=a[:, 1:4].copy(),
+            euler_rate_rad_s=a[:, 4:7].copy(),
+            d_true=a[:, 7:10].copy(),
+            d_hat=a[:, 10:13].copy(),
+            u=a[:, 13:16].copy(),
+            u_demand=a[:, 16:19].copy(),
+            saturated=a[:, 19:22] > 0.5,
+            diverged=diverged_at_s is not None,
+            diverged_at_s=diverged_at_s,
+            divergence_reason=reason,
+        )
+
+
 def run_variant(
     pset: ParamSet,
     scenario: Scenario,
@@ -81,20 +129,10 @@ def run_variant(
         euler0_rad=scenario.initial_euler_rad,
         euler_rate0_rad_s=scenario.initial_rate_rad_s,
     )
-    profile = plant.disturbance
-    d_to_accel_believed = to_angular_acceleration(scenario.disturbance_unit, believed)
-    inv_t2 = 1.0 / (ts * ts)
+    recorder = TraceRecorder(ts, plant.disturbance, to_angular_acceleration(scenario.disturbance_unit, believed))
     weight = pset.vehicle.m_kg * pset.vehicle.g_m_s2
     limit_rad = math.radians(scenario.divergence_deg)
     n = scenario.n_samples
-    rows_t: list[float] = []
-    rows_ang: list[tuple[float, float, float]] = []
-    rows_rate: list[tuple[float, float, float]] = []
-    rows_dt: list[tuple[float, float, float]] = []
-    rows_dh: list[tuple[float, float, float]] = []
-    rows_u: list[tuple[float, float, float]] = []
-    rows_ud: list[tuple[float, float, float]] = []
-    rows_sat: list[tuple[bool, bool, bool]] = []
     diverged_at: float | None = None
     reason: str | None = None
     known = source == "known"
@@ -110,49 +148,18 @@ def run_variant(
         if not all(math.isfinite(x) for x in s):
             diverged_at, reason = t, "a state became non-finite"
             break
-        worst = max(abs(ang[0]), abs(ang[1]), abs(math.remainder(ang[2], 2.0 * math.pi)))
-        if worst > limit_rad:
+        if largest_angle_rad(ang) > limit_rad:
             diverged_at = t
             reason = f"an angle left ±{scenario.divergence_deg:g}° at t = {t:.3f} s"
             break
         d_acc = plant.disturbance_accel(t) if known else None
         omega_r = plant.omega_r_rad_s if scenario.omega_r_feedback else 0.0
-        out = controller.step(AttitudeMeasurement(ang, rate, omega_r), (0.0, 0.0, 0.0), d_acc)
+        meas = AttitudeMeasurement(ang, rate, omega_r)
+        out = controller.step(meas, (0.0, 0.0, 0.0), d_acc)
         tilt = math.cos(ang[0]) * math.cos(ang[1])
         u1 = min(weight / tilt, 2.0 * weight) if tilt > 0.05 else 2.0 * weight
-        rows_t.append(t)
-        rows_ang.append(ang)
-        rows_rate.append(rate)
-        rows_dt.append(profile(t))
-        dh = out.d_hat
-        rows_dh.append(
-            (
-                dh[0] * inv_t2 / d_to_accel_believed[0],
-                dh[1] * inv_t2 / d_to_accel_believed[1],
-                dh[2] * inv_t2 / d_to_accel_believed[2],
-            )
-        )
-        rows_u.append(out.u)
-        rows_ud.append(out.u_demand)
-        rows_sat.append(out.saturated)
+        recorder.record(k, meas, out)
         plant.advance(ts, u1, out.u, scenario.substeps)
         if progress is not None and (k + 1) % report_every == 0:
             progress(report_every)
-
-    def arr(rows: list[tuple[float, float, float]]) -> FloatArray:
-        return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
-
-    return Trace(
-        variant=variant,
-        t_s=np.asarray(rows_t, dtype=np.float64),
-        euler_rad=arr(rows_ang),
-        euler_rate_rad_s=arr(rows_rate),
-        d_true=arr(rows_dt),
-        d_hat=arr(rows_dh),
-        u=arr(rows_u),
-        u_demand=arr(rows_ud),
-        saturated=np.asarray(rows_sat, dtype=np.bool_).reshape(-1, 3),
-        diverged=diverged_at is not None,
-        diverged_at_s=diverged_at,
-        divergence_reason=reason,
-    )
+    return recorder.trace(variant, diverged_at, reason)
