@@ -16,8 +16,8 @@ from typing import Any
 from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.model import TorqueModel
 from offboard.control.params import load_param_set
-from offboard.sim.experiment import run_experiment
-from offboard.sim.scenario import Scenario
+from offboard.experiments.experiment import run_experiment
+from offboard.experiments.scenario import Scenario
 
 __all__ = ["bench_sim", "bench_step", "machine"]
 

@@ -12,12 +12,15 @@ from pathlib import Path
 from typing import Any
 
 from offboard.control.errors import ControlError
+from offboard.errors import DivergedError, OffboardError, UsageError
 
 __all__ = ["main"]
 
+# Exit codes: 0 done; 1 a bug (a traceback: please report it); otherwise the exit_code of the
+# error's class in offboard.errors (2 usage, 3 diverged, 4 link, 5 refused, 6 unsafe configuration,
+# 7 not engaged, 8 not armed, 9 take-off failed, 10 hand-back not confirmed); 130 interrupted.
 EXIT_OK = 0
-EXIT_USAGE = 2
-EXIT_DIVERGED = 3
+EXIT_DIVERGED = DivergedError.exit_code
 
 
 def _positive_float(text: str) -> float:
@@ -133,6 +136,43 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--repeats", type=_positive_int, default=1, help="experiment repeats (bench sim)")
     bench.add_argument("--workers", type=_positive_int)
 
+    run = sub.add_parser(
+        "run",
+        help="the flight service: fly a PX4 / ArduPilot vehicle (or sim-bridge) over MAVLink until Ctrl-C",
+        description="Attach (default: take over when the vehicle is put in OFFBOARD / GUIDED_NOGPS) or --engage. "
+        "Ctrl-C or SIGTERM hands the vehicle back to a hold mode (PX4 Hold; ArduPilot BRAKE, else GUIDED).",
+    )
+    run.add_argument("--connect", metavar="URL", default="udpin:127.0.0.1:14540",
+                     help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or DEVICE,BAUD "
+                     "(default udpin:127.0.0.1:14540, PX4 SITL's offboard link)")
+    run.add_argument("--output", choices=["rates", "attitude", "actuator"],
+                     help="rates: body-rate setpoints (default); attitude: attitude setpoints; "
+                     "actuator: torque channels (sim-bridge only)")
+    run.add_argument("--params", help="parameter file or shipped set (default: the shipped design for --output)")
+    run.add_argument("--rate", type=_positive_float, metavar="HZ",
+                     help="the ATTITUDE rate to ask for (default: the design's sample rate)")
+    run.add_argument("--engage", action="store_true", help="switch the vehicle to OFFBOARD / GUIDED_NOGPS ourselves")
+    run.add_argument("--arm", action="store_true", help="with --engage: arm (retried until the vehicle is ready)")
+    run.add_argument("--takeoff", type=_positive_float, metavar="ALT", help="with --engage --arm: climb ALT m")
+    run.add_argument("--configure", action="store_true",
+                     help="set the vehicle's failsafe parameters this service needs (prints old and new values)")
+    run.add_argument("--axes", default="roll,pitch,yaw",
+                     help="axes the paper's law flies (the others hold zero rate / level / heading)")
+    run.add_argument("--ref-deg", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
+                     help="fixed reference; yaw is an offset from the heading held at engage")
+    run.add_argument("--ref-file", type=Path, help="reference steps: CSV t_s,roll_deg,pitch_deg,yaw_deg")
+    run.add_argument("--ref-sine", action="append", default=[], metavar="AXIS:AMP_DEG:FREQ_HZ",
+                     help="add a sine to the reference (repeatable)")
+    run.add_argument("--hold-mode", help="hand-back mode (default: PX4 LOITER = Hold; ArduPilot BRAKE, else GUIDED); "
+                     "stick modes (POSCTL, ALTCTL, LOITER, ALT_HOLD) only if you name them")
+    run.add_argument("--max-tilt-deg", type=_positive_float, default=45.0, help="envelope: hand back beyond this tilt")
+    run.add_argument("--max-rate-deg-s", type=_positive_float, default=250.0, help="envelope: largest body rate")
+    run.add_argument("--stale-s", type=_positive_float, default=0.5, help="hand back after this long without ATTITUDE")
+    run.add_argument("--wait", type=_positive_float, default=30.0, help="seconds to wait for the vehicle's HEARTBEAT")
+    run.add_argument("--arm-timeout", type=_positive_float, default=120.0, help="seconds to keep retrying to arm")
+    run.add_argument("--status-interval", type=_positive_float, default=5.0, help="seconds between status lines")
+    run.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+
     des = sub.add_parser("design", help="print a parameter set's design (poles, pre-controller, checks)")
     des.add_argument("--params", default="paper")
     des.add_argument("--ts", type=_positive_float)
@@ -141,7 +181,7 @@ def _build_parser() -> argparse.ArgumentParser:
 
 def _scenario_from_args(args: argparse.Namespace) -> tuple[Any, Any]:
     from offboard.control.params import load_param_set
-    from offboard.sim.scenario import Scenario
+    from offboard.experiments.scenario import Scenario
 
     pset = load_param_set(args.params)
     sc = Scenario.from_param_set(pset)
@@ -244,13 +284,33 @@ def _progress_bar(total: int, desc: str) -> Any:
     return tqdm(total=total, unit="sample", desc=desc, file=sys.stderr, leave=False)
 
 
-def _emit(report: dict[str, Any], args: argparse.Namespace, command: str) -> int:
+def _check_plot_dir(args: argparse.Namespace) -> None:
+    """Refuse an unusable --plot-dir before the run, not after it."""
+    if args.no_plots:
+        return
+    d: Path = args.plot_dir
+    if d.exists() and not d.is_dir():
+        raise UsageError(f"--plot-dir {d}: exists and is not a directory")
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--plot-dir {d}: cannot create it: {exc.strerror}") from None
+    if not os.access(d, os.W_OK):
+        raise UsageError(f"--plot-dir {d}: not writable")
+
+
+def _emit(report: dict[str, Any], args: argparse.Namespace, command: str, figures: Any = None) -> int:
+    """Print the report (the table first, then the figures are written); ``figures()`` → their paths."""
     if args.json:
+        if figures is not None:
+            report["figures"] = [str(p) for p in figures()]
         json.dump(report, sys.stdout, allow_nan=False)
         sys.stdout.write("\n")
     else:
         _print_table(report, sys.stdout)
-        if "figures" in report:
+        sys.stdout.flush()
+        if figures is not None:
+            report["figures"] = [str(p) for p in figures()]
             print(f"\nfigures: {', '.join(report['figures'])}")
     for name, why in report["diverged"].items():
         print(f"offboard {command}: {name} diverged: {why}", file=sys.stderr)
@@ -260,11 +320,12 @@ def _emit(report: dict[str, Any], args: argparse.Namespace, command: str) -> int
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from offboard.sim.capacity import disturbance_capacity
-    from offboard.sim.experiment import run_experiment
+    from offboard.experiments.capacity import disturbance_capacity
+    from offboard.experiments.experiment import run_experiment
 
     pset, sc = _scenario_from_args(args)
     variants = _variants(args)
+    _check_plot_dir(args)
     workers = args.workers or min(3, os.cpu_count() or 1)
     bar = _progress_bar(sc.n_samples * len(variants), "simulate")
     try:
@@ -275,19 +336,22 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     report = result.report()
     if args.capacity:
         report["capacity"] = disturbance_capacity(pset, sc)
+    figures = None
     if not args.no_plots:
-        from offboard.sim.plots import write_figures
+        from offboard.experiments.plots import write_figures
 
-        paths = write_figures(result, args.plot_dir)
-        report["figures"] = [str(p) for p in paths]
-    return _emit(report, args, "simulate")
+        def figures() -> list[Path]:
+            return write_figures(result, args.plot_dir)
+
+    return _emit(report, args, "simulate", figures)
 
 
 def _cmd_loopback(args: argparse.Namespace) -> int:
-    from offboard.service.loopback import OutputMode, compare_with_offline, run_loopback
+    from offboard.experiments.loopback import OutputMode, compare_with_offline, run_loopback
 
     pset, sc = _scenario_from_args(args)
     variants = _variants(args)
+    _check_plot_dir(args)
     bar = _progress_bar(sc.n_samples * len(variants), "loopback")
     try:
         result, stats = run_loopback(
@@ -327,12 +391,16 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
         report["loopback"]["max_abs_angle_diff_vs_offline_deg"] = compare_with_offline(
             result, workers=min(3, os.cpu_count() or 1)
         )
+    figures = None
     if not args.no_plots:
-        from offboard.sim.plots import write_figures
+        from offboard.experiments.plots import write_figures
 
         where = f"loopback over MAVLink, {args.flavour}-like sim-bridge"
-        report["figures"] = [str(p) for p in write_figures(result, args.plot_dir, where=where)]
-    code = _emit(report, args, "loopback")
+
+        def figures() -> list[Path]:
+            return write_figures(result, args.plot_dir, where=where)
+
+    code = _emit(report, args, "loopback", figures)
     if not args.json:
         for v, s in report["loopback"]["variants"].items():
             line = f"loopback {v}: {s['samples']} samples over MAVLink in {s['wall_s']:.2f} s"
@@ -360,6 +428,65 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+_DEFAULT_RUN_PARAMS = {"rates": "rates", "attitude": "attitude", "actuator": "flyable"}
+
+
+def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
+    import logging
+
+    from offboard.control.params import load_param_set
+    from offboard.link.transport import parse_url
+    from offboard.service.flight import Envelope
+    from offboard.service.reference import build_reference
+    from offboard.service.supervisor import RunConfig
+
+    logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
+    parse_url(args.connect)
+    if args.arm and not args.engage:
+        raise UsageError("--arm needs --engage (in attach mode the pilot arms)")
+    if args.takeoff is not None and not args.arm:
+        raise UsageError("--takeoff needs --engage --arm")
+    names = [a.strip() for a in args.axes.split(",") if a.strip()]
+    bad = [a for a in names if a not in ("roll", "pitch", "yaw")]
+    if bad or not names:
+        raise UsageError(f"--axes: unknown axis {', '.join(bad) or '(none)'}; use a subset of roll,pitch,yaw")
+    pset = load_param_set(args.params or _DEFAULT_RUN_PARAMS[args.output or "rates"])
+    output = args.output or pset.inner_loop.output or "rates"
+    tilt = math.radians(args.max_tilt_deg)
+    if not tilt < math.radians(80.0):
+        raise UsageError("--max-tilt-deg must be < 80")
+    ref_limit = min(tilt * 0.8, pset.inner_loop.tilt_limit_rad)
+    reference = build_reference(args.ref_deg, args.ref_file, args.ref_sine, ref_limit)
+    hold = args.hold_mode.upper() if args.hold_mode else None
+    if args.rate is not None and not 1.0 <= args.rate <= 1000.0:
+        raise UsageError("--rate must be in 1..1000 Hz")
+    config = RunConfig(
+        connect=args.connect,
+        output=output,
+        rate_hz=args.rate,
+        engage=args.engage,
+        arm=args.arm,
+        takeoff_m=args.takeoff,
+        configure=args.configure,
+        axes=("roll" in names, "pitch" in names, "yaw" in names),
+        reference=reference,
+        hold_mode=hold,
+        envelope=Envelope(max_tilt_rad=tilt, max_rate_rad_s=math.radians(args.max_rate_deg_s)),
+        stale_s=args.stale_s,
+        wait_s=args.wait,
+        arm_timeout_s=args.arm_timeout,
+        status_interval_s=args.status_interval,
+    )
+    return pset, config
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from offboard.service.run import run_service
+
+    pset, config = _run_config(args)
+    return run_service(pset, config)
+
+
 def _cmd_design(args: argparse.Namespace) -> int:
     from offboard.control.params import load_param_set
 
@@ -378,15 +505,21 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_loopback(args)
         if args.command == "bench":
             return _cmd_bench(args)
+        if args.command == "run":
+            return _cmd_run(args)
         return _cmd_design(args)
-    except ControlError as exc:
+    except OffboardError as exc:
         print(f"offboard {args.command}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return exc.exit_code
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:  # `offboard ... | head`: the reader left; not an error of ours
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_OK
+    except OSError as exc:  # a port in use, a file we cannot write: the user's to fix, not a bug
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        print(f"offboard {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return UsageError.exit_code
 
 
 if __name__ == "__main__":

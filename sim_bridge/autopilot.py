@@ -24,12 +24,12 @@ from typing import Literal
 
 from offboard.control.model import Vec3
 from offboard.control.vehicle import VehicleParams
-from offboard.link.frames import Quat, euler_from_quat, quat_from_euler, quat_is_unit, quat_normalized
+from offboard.link.flavours import AP_GUID_OPTIONS_THRUST, PX4_OFFBOARD_LOSS_ACTIONS, Behaviour, FlavourSpec, Mode
+from offboard.link.frames import Quat, euler_from_quat, ned_from_paper, quat_from_euler, quat_is_unit, quat_normalized
 from offboard.link.mavlink import mavlink
 from offboard.link.params import ParamTable
 from sim_bridge.disturbance import Profile, constant_profile, eq30, paper_profile, zero_profile
 from sim_bridge.dynamics import QuadrotorPlant
-from sim_bridge.flavour import PX4_OFFBOARD_LOSS_ACTIONS, Behaviour, FlavourSpec, Mode
 from sim_bridge.inner_loops import Gains, InnerLoops
 from sim_bridge.sensors import AttitudeSensor
 from sim_bridge.sim_params import DIST_UNITS
@@ -123,7 +123,9 @@ class Autopilot:
         p = self.params
         self.vehicle = self._vehicle_from_params()
         u = p["SIM_U_MAX"]
-        init = (math.radians(p["SIM_INIT_ROLL"]), math.radians(p["SIM_INIT_PITCH"]), math.radians(p["SIM_INIT_YAW"]))
+        init = ned_from_paper(  # SIM_INIT_* are NED angles, as the vehicle reports them
+            (math.radians(p["SIM_INIT_ROLL"]), math.radians(p["SIM_INIT_PITCH"]), math.radians(p["SIM_INIT_YAW"]))
+        )
         plant = QuadrotorPlant(self.vehicle, u_limit=(u, u, u), euler0_rad=init)
         self._apply_disturbance(plant)
         self.hold_yaw = init[2]
@@ -218,12 +220,11 @@ class Autopilot:
 
     @property
     def offboard_timeout_s(self) -> float:
-        key = "COM_OF_LOSS_T" if self.flavour.name == "px4" else "GUID_TIMEOUT"
-        return self.params[key]
+        return self.params[self.flavour.loss_timeout_param]
 
     @property
     def hover_thrust(self) -> float:
-        return self.params["MPC_THR_HOVER" if self.flavour.name == "px4" else "MOT_THST_HOVER"]
+        return self.params[self.flavour.hover_param]
 
     # -- state for telemetry -----------------------------------------------------------------
     @property
@@ -418,7 +419,7 @@ class Autopilot:
             else:
                 self.att_sp = sp.q
                 self.rate_sp = InnerLoops.attitude_to_rates(sp.q, self.euler, gains)
-            if self.flavour.name == "ardupilot" and not int(self.params["GUID_OPTIONS"]) & 8:
+            if self.flavour.name == "ardupilot" and not int(self.params["GUID_OPTIONS"]) & AP_GUID_OPTIONS_THRUST:
                 self._u1 = self._climb_to_u1((sp.thrust - 0.5) * 2.0 * 2.5)
             else:
                 self._u1 = self._thrust_to_u1(sp.thrust)

@@ -24,12 +24,20 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from offboard.control.params import ParamSet
+from offboard.link.flavours import Behaviour, FlavourSpec, flavour_spec
+from offboard.link.frames import (
+    Quat,
+    ned_from_paper,
+    paper_euler_from_q_ned_frd,
+    quat_from_euler,
+    quat_is_unit,
+    quat_normalized,
+)
 from offboard.link.mavlink import Codec, MAVLinkMessage, mavlink
 from offboard.link.params import ParamError, ParamTable, param_id_str
 from offboard.link.transport import Link, parse_url
 from sim_bridge import telemetry
 from sim_bridge.autopilot import ACCEPTED, DENIED, FORCE_ARM_MAGIC, Autopilot
-from sim_bridge.flavour import Behaviour, FlavourSpec, flavour_spec
 from sim_bridge.sim_params import build_param_table
 
 __all__ = ["BridgeConfig", "SimBridge"]
@@ -83,6 +91,13 @@ class BridgeConfig:
 class _LinkStreams:
     intervals_s: dict[int, float] = field(default_factory=dict)
     next_due_s: dict[int, float] = field(default_factory=dict)
+
+
+def _paper_quat(q: Quat) -> Quat:
+    """A setpoint quaternion (NED → FRD) in the plant's frame; a malformed one is passed on for refusal."""
+    if not quat_is_unit(q, 1e-2):
+        return q
+    return quat_from_euler(*paper_euler_from_q_ned_frd(quat_normalized(q)))
 
 
 class SimBridge:
@@ -410,10 +425,11 @@ class SimBridge:
         else:
             tb = getattr(msg, "thrust_body", None)
             thrust_body = tuple(tb) if tb is not None else (0.0, 0.0, -float(msg.thrust))
+            q_ned_frd = tuple(msg.q)
             why = self.ap.on_attitude_target(
                 int(msg.type_mask),
-                tuple(msg.q),
-                (msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate),
+                _paper_quat(q_ned_frd),
+                ned_from_paper((msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate)),
                 float(msg.thrust),
                 thrust_body,
                 self.now,
@@ -429,7 +445,9 @@ class SimBridge:
         if self.flavour.name == "ardupilot" and self.ap.mode.behaviour is not Behaviour.EXTERNAL:
             self._warn_once("act-mode", "Actuator target ignored: not in OFFBOARD/GUIDED")
         else:
-            why = self.ap.on_actuator_target(int(msg.group_mlx), list(msg.controls), self.now)
+            c = list(msg.controls)  # FRD moments: a positive pitch moment raises the nose
+            c[1], c[2] = -c[1], -c[2]
+            why = self.ap.on_actuator_target(int(msg.group_mlx), c, self.now)
             if why:
                 self._warn_once("act:" + why, f"Actuator target rejected: {why}")
         if self.config.lockstep:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 from offboard.control.params import ParamSet
+from offboard.link.frames import ned_from_paper
 from offboard.link.params import Flavour, ParamSpec, ParamTable
 
 __all__ = ["DIST_TYPES", "DIST_UNITS", "build_param_table"]
@@ -22,7 +23,7 @@ _TYPE_CODE = {"zero": 0, "constant": 1, "paper": 2, "file": 0}
 def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
     v = pset.vehicle
     sc = pset.scenario
-    init = sc.get("initial_euler_deg", [0.0, 0.0, 0.0])
+    init = ned_from_paper(tuple(sc.get("initial_euler_deg", [0.0, 0.0, 0.0])))
     sat = pset.limits.saturation[0]
     u_max = 24.0 if math.isinf(sat) else sat
     dist = str(sc.get("disturbance", "zero"))
@@ -77,9 +78,9 @@ def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
             "disturbance unit: 0 torque N m, 1 angular acceleration rad/s^2, 2 channel N",
         ),
         ParamSpec("SIM_DIST_AXES", 7, 0, 7, "int32", "disturbed axes bitmask: 1 roll, 2 pitch, 4 yaw"),
-        ParamSpec("SIM_INIT_ROLL", float(init[0]), -80.0, 80.0, description="initial roll, deg (on reset)"),
-        ParamSpec("SIM_INIT_PITCH", float(init[1]), -80.0, 80.0, description="initial pitch, deg (on reset)"),
-        ParamSpec("SIM_INIT_YAW", float(init[2]), -180.0, 180.0, description="initial yaw, deg (on reset)"),
+        ParamSpec("SIM_INIT_ROLL", float(init[0]), -80.0, 80.0, description="initial roll, deg, NED (on reset)"),
+        ParamSpec("SIM_INIT_PITCH", float(init[1]), -80.0, 80.0, description="initial pitch, deg, NED (on reset)"),
+        ParamSpec("SIM_INIT_YAW", float(init[2]), -180.0, 180.0, description="initial yaw, deg, NED (on reset)"),
         ParamSpec("SIM_ARM_TILT", 45.0, 0.0, 90.0, description="arming refused beyond this tilt, deg"),
         ParamSpec("SIM_RESET", 0, 0, 1, "int32", "set 1 (disarmed) to reset the plant to SIM_INIT_*"),
         ParamSpec("SIM_NOISE_ATT", 0.0, 0.0, 10.0, description="reported Euler-angle noise, deg (1 sigma)"),

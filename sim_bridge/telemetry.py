@@ -1,7 +1,10 @@
 """Messages the emulated autopilot sends, built from its state (no I/O here).
 
-Frames: the plant's position is (x, y, z) with z up (eq. 4); LOCAL_POSITION_NED reports
-north = x, east = −y, down = −z (a right-handed z-up frame with x north has y west).
+Frames: everything goes out in NED/FRD, as real autopilots report it. The plant's position is
+(x, y, z) with z up (eq. 4); LOCAL_POSITION_NED reports north = x, east = −y, down = −z (a
+right-handed z-up frame with x north has y west). Its Euler angles and rates are the paper's;
+ATTITUDE reports (φ, −θ, −ψ), wrapped to ±π, and FRD body rates (p, −q, −r)
+(:func:`offboard.link.frames.ned_from_paper`).
 """
 
 from __future__ import annotations
@@ -9,7 +12,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
-from offboard.link.frames import quat_from_euler
+from offboard.control.model import Vec3
+from offboard.link.frames import (
+    euler_from_quat,
+    ned_from_paper,
+    q_ned_frd_from_paper_euler,
+    quat_from_euler,
+    wrap_euler,
+)
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 from sim_bridge.autopilot import Autopilot
 
@@ -48,24 +58,28 @@ def _finite(x: float) -> float:
     return x if math.isfinite(x) else 0.0
 
 
+def _measured_ned(ap: Autopilot) -> tuple[Vec3, Vec3]:
+    e, body = ap.measured()
+    return wrap_euler(ned_from_paper(e)), ned_from_paper(body)
+
+
 def attitude(ap: Autopilot) -> MAVLinkMessage:
-    e, (p, q, r) = ap.measured()
-    yaw = math.remainder(e[2], 2 * math.pi)
-    return mavlink.MAVLink_attitude_message(_ms(ap.plant.t_s), e[0], e[1], yaw, p, q, r)
+    e, (p, q, r) = _measured_ned(ap)
+    return mavlink.MAVLink_attitude_message(_ms(ap.plant.t_s), e[0], e[1], e[2], p, q, r)
 
 
 def attitude_quaternion(ap: Autopilot) -> MAVLinkMessage:
-    e, (p, q, r) = ap.measured()
+    e, (p, q, r) = _measured_ned(ap)
     w, x, y, z = quat_from_euler(*e)
     return mavlink.MAVLink_attitude_quaternion_message(_ms(ap.plant.t_s), w, x, y, z, p, q, r, (0.0, 0.0, 0.0, 0.0))
 
 
 def attitude_target(ap: Autopilot) -> MAVLinkMessage:
-    rates = ap.rate_sp
+    rates = ned_from_paper(ap.rate_sp)
     return mavlink.MAVLink_attitude_target_message(
         _ms(ap.plant.t_s),
         0,
-        ap.att_sp,
+        q_ned_frd_from_paper_euler(euler_from_quat(ap.att_sp)),
         _finite(rates[0]),
         _finite(rates[1]),
         _finite(rates[2]),

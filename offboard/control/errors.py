@@ -1,11 +1,13 @@
-"""The numeric core's exceptions: one hierarchy, every message says what to change."""
+"""The numeric core's exceptions: its branch of the package's one tree (:mod:`offboard.errors`)."""
 
 from __future__ import annotations
+
+from offboard.errors import OffboardError
 
 __all__ = ["ControlError", "DesignError", "ParameterError"]
 
 
-class ControlError(ValueError):
+class ControlError(OffboardError, ValueError):
     """Base class of every error the control core raises on bad input."""
 
 

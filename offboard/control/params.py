@@ -8,16 +8,18 @@ A parameter file has these tables (see params/paper.toml for a commented example
                    ``bumpless_start`` (preload the integrator from the first measurement).
 * ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles.
 * ``[limits]``     ``saturation`` per channel (N, N, N·m; 0 = none) and ``d_hat_bound_rad_s2``.
-* ``[scenario]``   the offline experiment (read by :mod:`offboard.sim.scenario`).
+* ``[scenario]``   the offline experiment (read by :mod:`offboard.experiments.scenario`).
 * ``[interpretation]`` free text: which reading of the paper the set uses, and why.
 """
 
 from __future__ import annotations
 
+import importlib.resources
 import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
@@ -26,9 +28,16 @@ from offboard.control.errors import ControlError, ParameterError
 from offboard.control.model import Vec3
 from offboard.control.vehicle import VehicleParams
 
-__all__ = ["PARAMS_DIR", "LimitsConfig", "ParamSet", "load_param_set", "resolve_param_path"]
+__all__ = [
+    "InnerLoopConfig",
+    "LimitsConfig",
+    "ParamSet",
+    "load_param_set",
+    "resolve_param_path",
+    "shipped_sets",
+]
 
-PARAMS_DIR = Path(__file__).resolve().parents[2] / "params"
+_PRESETS_PACKAGE = "offboard.params"  # params/ at the top level, installed as this package
 
 
 def _vec3_limit(name: str, value: Any) -> Vec3:
@@ -60,6 +69,84 @@ class LimitsConfig:
         return cls(saturation=sat, d_hat_bound_rad_s2=bound)
 
 
+def _positive(table: str, key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
+        raise ParameterError(f"{table}.{key} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+# The bundled plant's inner loops (SIM_RATE_P = 20 → τ = 0.05 s; SIM_ATT_P = 6 over it).
+_TAU_S = 0.05
+_OMEGA_N = math.sqrt(6.0 / _TAU_S)
+_ZETA = 1.0 / (2.0 * _TAU_S * _OMEGA_N)
+_RATE_LIMIT = 2.0  # rad/s: below PX4's MC_*RATE_MAX (220°/s) and SIM_RATE_MAX (3.5)
+_TILT_LIMIT = math.radians(35.0)
+
+
+@dataclass(frozen=True, kw_only=True, slots=True)
+class InnerLoopConfig:
+    """The autopilot's loops under the controller in ``rates`` / ``attitude`` output (``[inner_loop]``).
+
+    * rates: Ξ̈ = (u − Ξ̇)/τ per axis (``tau_s``, one value or three);
+    * attitude: Ξ̈ = ω_n²(u − Ξ) − 2ζω_n Ξ̇ (``omega_n_rad_s``, ``zeta``; or ``att_gain`` K_a for a
+      P attitude loop over the rate loop: ω_n² = K_a/τ, 2ζω_n = 1/τ).
+
+    Defaults are the bundled plant's (1/SIM_RATE_P = 0.05 s, SIM_ATT_P = 6); the identification
+    issue measures them on real autopilots. ``output`` is the mode the design is made for.
+    """
+
+    output: str | None = None
+    tau_s: Vec3 = (_TAU_S, _TAU_S, _TAU_S)
+    omega_n_rad_s: float = _OMEGA_N
+    zeta: float = _ZETA
+    rate_limit_rad_s: float = _RATE_LIMIT
+    tilt_limit_rad: float = _TILT_LIMIT
+
+    @classmethod
+    def from_tau_and_gain(cls, tau_s: float, att_gain: float, **kw: Any) -> InnerLoopConfig:
+        wn = math.sqrt(att_gain / tau_s)
+        return cls(tau_s=(tau_s, tau_s, tau_s), omega_n_rad_s=wn, zeta=1.0 / (2.0 * tau_s * wn), **kw)
+
+    @classmethod
+    def from_mapping(cls, data: Mapping[str, Any]) -> InnerLoopConfig:
+        t = "inner_loop"
+        data = dict(data)
+        output = data.pop("output", None)
+        if output is not None and output not in ("rates", "attitude", "actuator"):
+            raise ParameterError(f"{t}.output must be rates, attitude or actuator, got {output!r}")
+        tau_raw = data.pop("tau_s", 0.05)
+        taus = tau_raw if isinstance(tau_raw, list) else [tau_raw] * 3
+        if len(taus) != 3:
+            raise ParameterError(f"{t}.tau_s needs one value or three, got {tau_raw!r}")
+        tau = tuple(_positive(t, "tau_s", x) for x in taus)
+        gain = data.pop("att_gain", None)
+        wn = data.pop("omega_n_rad_s", None)
+        zeta = data.pop("zeta", None)
+        if gain is not None and (wn is not None or zeta is not None):
+            raise ParameterError(f"{t}: give att_gain or omega_n_rad_s + zeta, not both")
+        if gain is not None:
+            k = _positive(t, "att_gain", gain)
+            wn_f = math.sqrt(k / tau[0])
+            zeta_f = 1.0 / (2.0 * tau[0] * wn_f)
+        else:
+            wn_f = _positive(t, "omega_n_rad_s", wn) if wn is not None else _OMEGA_N
+            zeta_f = _positive(t, "zeta", zeta) if zeta is not None else _ZETA
+        rate_lim = _positive(t, "rate_limit_rad_s", data.pop("rate_limit_rad_s", _RATE_LIMIT))
+        tilt_deg = _positive(t, "tilt_limit_deg", data.pop("tilt_limit_deg", math.degrees(_TILT_LIMIT)))
+        if tilt_deg >= 80.0:
+            raise ParameterError(f"{t}.tilt_limit_deg must be < 80, got {tilt_deg!r}")
+        if data:
+            raise ParameterError(f"{t}: unknown key(s) {', '.join(sorted(data))}")
+        return cls(
+            output=output,
+            tau_s=(tau[0], tau[1], tau[2]),
+            omega_n_rad_s=wn_f,
+            zeta=zeta_f,
+            rate_limit_rad_s=rate_lim,
+            tilt_limit_rad=math.radians(tilt_deg),
+        )
+
+
 @dataclass(frozen=True, kw_only=True, slots=True)
 class ParamSet:
     """One parameter file, validated."""
@@ -73,6 +160,7 @@ class ParamSet:
     bumpless_start: bool
     design_spec: DesignSpec
     limits: LimitsConfig
+    inner_loop: InnerLoopConfig = field(default_factory=InnerLoopConfig)
     scenario: Mapping[str, Any] = field(default_factory=dict)
     interpretation: Mapping[str, Any] = field(default_factory=dict)
 
@@ -86,25 +174,50 @@ class ParamSet:
         return design_controller(rediscretize(self.design_spec, ts_s or self.ts_s))
 
 
-def resolve_param_path(name_or_path: str | Path) -> Path:
-    """A path as given, or the name of a shipped set (``paper`` → params/paper.toml)."""
+def _presets() -> Traversable:
+    """The installed presets (a wheel: package data), else params/ of the source tree this runs from.
+
+    (In a checkout, ``offboard`` is imported from the tree itself, where params/ sits beside it
+    rather than inside it; the wheel maps it into the package.)
+    """
+    try:
+        return importlib.resources.files(_PRESETS_PACKAGE)
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parents[2] / "params"
+
+
+def shipped_sets() -> list[str]:
+    """Names of the parameter sets shipped with the package (``paper``, ``flyable``, …)."""
+    return sorted(p.name[:-5] for p in _presets().iterdir() if p.name.endswith(".toml"))
+
+
+def resolve_param_path(name_or_path: str | Path) -> Path | Traversable:
+    """The shipped set of that name (``paper`` → the installed paper.toml), else the file at that path.
+
+    A shipped name always means the shipped set, so a file called ``paper`` in the working
+    directory cannot shadow it; give ``./paper`` (or a name ending in .toml) for a file.
+    """
+    text = str(name_or_path)
+    if isinstance(name_or_path, str) and text in shipped_sets():
+        return _presets() / f"{text}.toml"
     p = Path(name_or_path)
-    if p.exists():
+    if p.is_file():
         return p
-    shipped = PARAMS_DIR / f"{name_or_path}.toml"
-    if shipped.exists():
-        return shipped
-    names = ", ".join(sorted(x.stem for x in PARAMS_DIR.glob("*.toml")))
-    raise ParameterError(f"no parameter file {str(name_or_path)!r} (shipped sets: {names})")
+    if p.exists():
+        raise ParameterError(f"{p} is not a file")
+    raise ParameterError(f"no parameter file {text!r} (shipped sets: {', '.join(shipped_sets())})")
 
 
 def load_param_set(name_or_path: str | Path) -> ParamSet:
     """Read and validate a parameter file; errors name the file and the offending key."""
-    path = resolve_param_path(name_or_path)
+    src = resolve_param_path(name_or_path)
+    path = src if isinstance(src, Path) else Path(str(src))
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(src.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{path}: not valid TOML: {exc}") from None
+    except UnicodeDecodeError:
+        raise ParameterError(f"{path}: not a UTF-8 text file") from None
     except OSError as exc:
         raise ParameterError(f"{path}: cannot read: {exc.strerror}") from None
     try:
@@ -114,7 +227,9 @@ def load_param_set(name_or_path: str | Path) -> ParamSet:
 
 
 def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSet:
-    known = {"name", "description", "vehicle", "controller", "design", "limits", "scenario", "interpretation"}
+    known = {
+        "name", "description", "vehicle", "controller", "design", "limits", "inner_loop", "scenario", "interpretation"
+    }
     unknown = set(raw) - known
     if unknown:
         raise ParameterError(f"unknown table(s) or key(s): {', '.join(sorted(unknown))}")
@@ -148,6 +263,7 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
         bumpless_start=bumpless,
         design_spec=spec,
         limits=LimitsConfig.from_mapping(raw.get("limits", {})),
+        inner_loop=InnerLoopConfig.from_mapping(raw.get("inner_loop", {})),
         scenario=dict(raw.get("scenario", {})),
         interpretation=dict(raw.get("interpretation", {})),
     )

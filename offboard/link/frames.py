@@ -3,6 +3,12 @@
 * quaternions are (w, x, y, z) and rotate local NED into body FRD (``q_ned_frd``);
 * Euler angles are ZYX (yaw ψ, then pitch θ, then roll φ), as ATTITUDE (#30) reports them;
 * body rates (p, q, r) are about body FRD, rad/s.
+
+The paper (and the bundled plant, sim_bridge) writes eqs. (2)–(7) in a z-up world (x north,
+y west) with a body frame x forward, y left, z up. Its Euler angles (φ, θ, ψ) are NED/FRD's
+(φ, −θ, −ψ): positive θ accelerates the paper's vehicle north, while a positive NED pitch (nose
+up) moves a vehicle south. Body rates, Euler rates, angular accelerations and moments flip
+the same way: :func:`ned_from_paper` converts any per-axis (roll, pitch, yaw) triple, both ways.
 """
 
 from __future__ import annotations
@@ -11,7 +17,18 @@ import math
 
 from offboard.control.model import Vec3
 
-__all__ = ["Quat", "euler_from_quat", "quat_from_euler", "quat_is_unit", "quat_mul", "quat_normalized"]
+__all__ = [
+    "Quat",
+    "euler_from_quat",
+    "ned_from_paper",
+    "paper_euler_from_q_ned_frd",
+    "q_ned_frd_from_paper_euler",
+    "quat_from_euler",
+    "quat_is_unit",
+    "quat_mul",
+    "quat_normalized",
+    "wrap_euler",
+]
 
 Quat = tuple[float, float, float, float]
 
@@ -59,3 +76,24 @@ def quat_normalized(q: Quat) -> Quat:
     if not (math.isfinite(n) and n > 1e-9):
         raise ValueError(f"cannot normalize quaternion {q!r}")
     return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+
+
+def ned_from_paper(v: Vec3) -> Vec3:
+    """A per-axis (roll, pitch, yaw) triple between the paper's z-up frames and NED/FRD (its own inverse)."""
+    return (v[0], -v[1], -v[2])
+
+
+def wrap_euler(e: Vec3) -> Vec3:
+    """Angles wrapped to [−π, π] (ATTITUDE reports them so)."""
+    tau = 2.0 * math.pi
+    return (math.remainder(e[0], tau), math.remainder(e[1], tau), math.remainder(e[2], tau))
+
+
+def q_ned_frd_from_paper_euler(euler_paper_rad: Vec3) -> Quat:
+    """The MAVLink quaternion (w, x, y, z), NED → FRD, of the paper's Euler angles."""
+    return quat_from_euler(*ned_from_paper(euler_paper_rad))
+
+
+def paper_euler_from_q_ned_frd(q: Quat) -> Vec3:
+    """The paper's Euler angles of a MAVLink quaternion (w, x, y, z), NED → FRD."""
+    return ned_from_paper(euler_from_quat(q))

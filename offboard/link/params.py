@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
+from offboard.errors import OffboardError
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 
 __all__ = ["Flavour", "ParamError", "ParamSpec", "ParamTable", "decode_param_value", "encode_param_value"]
@@ -36,7 +37,7 @@ _SIGNED_INT_TYPES = (mavlink.MAV_PARAM_TYPE_INT8, mavlink.MAV_PARAM_TYPE_INT16, 
 _UNSIGNED_INT_TYPES = (mavlink.MAV_PARAM_TYPE_UINT8, mavlink.MAV_PARAM_TYPE_UINT16, mavlink.MAV_PARAM_TYPE_UINT32)
 
 
-class ParamError(ValueError):
+class ParamError(OffboardError, ValueError):
     """A parameter set was refused; the message says why."""
 
 

@@ -5,6 +5,9 @@ instead of a bare socket. Behaviour follows what real autopilots need from a com
 (shared/design/notes.md §2):
 
 * it sends its own HEARTBEAT at 1 Hz (a companion: MAV_TYPE_ONBOARD_CONTROLLER, compid 191);
+* with no ``target`` given it adopts the first autopilot it hears (a HEARTBEAT whose autopilot
+  field is not INVALID, from a vehicle rather than a GCS or companion), and takes that
+  autopilot's system id as its own: the service is a component of the vehicle;
 * it learns the flavour (PX4 / ArduPilot) from the autopilot's HEARTBEAT, and with it the
   integer parameter encoding;
 * commands are retried like MAVSDK does (an ACK may be lost on UDP); a mode change is
@@ -21,39 +24,44 @@ import asyncio
 import contextlib
 import logging
 import math
+import time
 from collections.abc import Callable
 from typing import Any
 
 from pymavlink import mavutil
 
+from offboard.errors import CommandRejectedError, LinkTimeoutError, ParamRefusedError
 from offboard.link.mavlink import Codec, MAVLinkMessage, mavlink
 from offboard.link.params import Flavour, decode_param_value, encode_param_value, param_id_str
 from offboard.link.transport import Link, parse_url
 
-__all__ = ["AutopilotSession", "CommandRejectedError", "LinkTimeoutError", "ParamRefusedError"]
+__all__ = ["AutopilotSession", "CommandRejectedError", "LinkTimeoutError", "ParamRefusedError", "is_autopilot"]
 
 log = logging.getLogger(__name__)
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 Listener = Callable[[MAVLinkMessage], None]
+_NOT_VEHICLES = (
+    mavlink.MAV_TYPE_GCS,
+    mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
+    mavlink.MAV_TYPE_GIMBAL,
+    mavlink.MAV_TYPE_CAMERA,
+    mavlink.MAV_TYPE_ADSB,
+)
 
 
-class LinkTimeoutError(TimeoutError):
-    """The autopilot did not answer in time."""
+def is_autopilot(hb: MAVLinkMessage) -> bool:
+    """A HEARTBEAT from a flight controller (not a GCS, companion, camera or gimbal)."""
+    return bool(hb.autopilot != mavlink.MAV_AUTOPILOT_INVALID and hb.type not in _NOT_VEHICLES)
 
 
-class CommandRejectedError(RuntimeError):
-    """A command was answered with something other than ACCEPTED."""
-
-    def __init__(self, command: int, result: int) -> None:
-        names = mavlink.enums["MAV_RESULT"]
-        super().__init__(f"command {command} answered {names[result].name if result in names else result}")
-        self.command = command
-        self.result = result
-
-
-class ParamRefusedError(ValueError):
-    """The autopilot answered a PARAM_SET with a value other than the one asked for."""
+def _rejected(command: int, result: int) -> CommandRejectedError:
+    names = mavlink.enums["MAV_RESULT"]
+    cmds = mavlink.enums["MAV_CMD"]
+    what = cmds[command].name if command in cmds else str(command)
+    return CommandRejectedError(
+        command, result, f"{what} answered {names[result].name if result in names else result}"
+    )
 
 
 class AutopilotSession:
@@ -61,13 +69,19 @@ class AutopilotSession:
         self,
         url: str,
         *,
-        sysid: int = 1,
+        sysid: int | None = None,
         compid: int = MAV_COMP_ID_ONBOARD_COMPUTER,
-        target: tuple[int, int] = (1, 1),
+        target: tuple[int, int] | None = None,
     ) -> None:
-        self.link = Link(parse_url(url), Codec(sysid, compid), self._on_message)
-        self.target = target
+        """``target`` None: adopt the first autopilot heard; ``sysid`` None: take the target's system id."""
+        self._follow_sysid = sysid is None
+        own = sysid if sysid is not None else (target[0] if target is not None else 1)
+        self.link = Link(parse_url(url), Codec(own, compid), self._on_message)
+        self._discover = target is None
+        self.target: tuple[int, int] = target if target is not None else (0, 0)
         self.heartbeat: MAVLinkMessage | None = None
+        self.heartbeat_monotonic = -math.inf
+        self.statustexts: list[str] = []
         self._heartbeat_event = asyncio.Event()
         self._acks: dict[int, asyncio.Future[int]] = {}
         self._params: dict[str, list[asyncio.Future[MAVLinkMessage]]] = {}
@@ -124,7 +138,8 @@ class AutopilotSession:
         try:
             await asyncio.wait_for(self._heartbeat_event.wait(), timeout)
         except TimeoutError:
-            raise LinkTimeoutError(f"no HEARTBEAT from {self.target} on {self.link.url} within {timeout:g} s") from None
+            who = "an autopilot" if self._discover else f"system {self.target[0]} component {self.target[1]}"
+            raise LinkTimeoutError(f"no HEARTBEAT from {who} on {self.link.url} within {timeout:g} s") from None
         assert self.heartbeat is not None
         return self.heartbeat
 
@@ -169,7 +184,7 @@ class AutopilotSession:
     async def command_ok(self, command: int, *params: float, timeout: float = 1.0) -> None:
         result = await self.command(command, *params, timeout=timeout)
         if result != mavlink.MAV_RESULT_ACCEPTED:
-            raise CommandRejectedError(command, result)
+            raise _rejected(command, result)
 
     # -- parameters --------------------------------------------------------------------------
     async def _param_request(self, name: str, send: Callable[[], None], timeout: float, retries: int) -> Any:
@@ -220,13 +235,26 @@ class AutopilotSession:
         return got
 
     # -- receiving ---------------------------------------------------------------------------
+    def _adopt(self, msg: MAVLinkMessage) -> None:
+        self.target = (msg.get_srcSystem(), msg.get_srcComponent())
+        self._discover = False
+        if self._follow_sysid:
+            self.link.codec.mav.srcSystem = self.target[0]
+        log.info("autopilot found: system %d component %d on %s", *self.target, self.link.url)
+
     def _on_message(self, link: Link, msg: MAVLinkMessage) -> None:
+        mtype = msg.get_type()
+        if self._discover and mtype == "HEARTBEAT" and is_autopilot(msg):
+            self._adopt(msg)
         if (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
             return
-        mtype = msg.get_type()
         if mtype == "HEARTBEAT":
             self.heartbeat = msg
+            self.heartbeat_monotonic = time.monotonic()
             self._heartbeat_event.set()
+        elif mtype == "STATUSTEXT":
+            text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
+            self.statustexts = [*self.statustexts[-19:], text.rstrip("\0")]
         elif mtype == "COMMAND_ACK":
             fut = self._acks.get(int(msg.command))
             if fut is not None and not fut.done():

@@ -21,6 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
+from offboard.errors import UsageError
 from offboard.link.mavlink import Codec, MAVLinkMessage, Parser
 
 __all__ = ["Link", "LinkUrl", "parse_url"]
@@ -43,23 +44,23 @@ class LinkUrl:
 
 
 def parse_url(url: str) -> LinkUrl:
-    """Parse ``scheme:host:port``; raise ValueError with the accepted forms on anything else."""
+    """Parse ``scheme:host:port``; raise UsageError (a ValueError) with the accepted forms on anything else."""
     parts = url.strip().split(":")
     forms = "udpout:HOST:PORT, udpin:HOST:PORT, udp:HOST:PORT, tcpin:HOST:PORT, tcp:HOST:PORT"
     if len(parts) != 3:
-        raise ValueError(f"connection {url!r}: expected one of {forms}")
+        raise UsageError(f"connection {url!r}: expected one of {forms}")
     scheme, host, port_s = parts
     scheme = {"udp": "udpin"}.get(scheme, scheme)
     if scheme not in ("udpout", "udpin", "tcpin", "tcp"):
-        raise ValueError(f"connection {url!r}: unknown scheme {parts[0]!r}; expected one of {forms}")
+        raise UsageError(f"connection {url!r}: unknown scheme {parts[0]!r}; expected one of {forms}")
     try:
         port = int(port_s)
     except ValueError:
-        raise ValueError(f"connection {url!r}: port {port_s!r} is not a number") from None
+        raise UsageError(f"connection {url!r}: port {port_s!r} is not a number") from None
     if not 0 <= port < 65536 or (port == 0 and scheme not in ("udpin", "tcpin")):
-        raise ValueError(f"connection {url!r}: port {port} out of range (0 = any free port, for udpin/tcpin only)")
+        raise UsageError(f"connection {url!r}: port {port} out of range (0 = any free port, for udpin/tcpin only)")
     if not host:
-        raise ValueError(f"connection {url!r}: empty host")
+        raise UsageError(f"connection {url!r}: empty host")
     return LinkUrl(scheme, host, port)  # type: ignore[arg-type]
 
 

@@ -34,7 +34,18 @@ RATES_IGNORE = 7  # roll, pitch and yaw rates ignored: quaternion + thrust
 
 
 class OutputEncoder(Protocol):
-    def message(self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage: ...
+    def message(
+        self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int], thrust: float | None = None
+    ) -> MAVLinkMessage:
+        """The setpoint for command ``u`` at attitude ``euler_rad``; ``thrust`` (the thrust field, 0..1) defaults
+        to the hover thrust, tilt-compensated."""
+        ...
+
+
+def _thrust_field(thrust: float | None, hover: float, euler_rad: Vec3, max_factor: float) -> float:
+    if thrust is None or not math.isfinite(thrust):
+        return tilt_compensated_thrust(hover, euler_rad, max_factor)
+    return max(0.0, min(1.0, thrust))
 
 
 def tilt_compensated_thrust(hover_thrust: float, euler_rad: Vec3, max_factor: float = 2.0) -> float:
@@ -57,17 +68,20 @@ class ActuatorOutput:
         if not 0 < self.hover_thrust < 1:
             raise ValueError(f"hover thrust must be in (0, 1), got {self.hover_thrust!r}")
 
-    def controls(self, u: Vec3, euler_rad: Vec3) -> tuple[float, float, float, float]:
+    def controls(
+        self, u: Vec3, euler_rad: Vec3, thrust: float | None = None
+    ) -> tuple[float, float, float, float]:
         """(roll, pitch, yaw moment in [−1, 1], thrust in [0, 1]); non-finite inputs give 0 moments."""
         out = []
         for x in u:
             c = x / self.u_scale
             out.append(0.0 if not math.isfinite(c) else max(-1.0, min(1.0, c)))
-        thrust = tilt_compensated_thrust(self.hover_thrust, euler_rad, self.max_thrust_factor)
-        return (out[0], out[1], out[2], thrust)
+        return (out[0], out[1], out[2], _thrust_field(thrust, self.hover_thrust, euler_rad, self.max_thrust_factor))
 
-    def message(self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage:
-        c = self.controls(u, euler_rad)
+    def message(
+        self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int], thrust: float | None = None
+    ) -> MAVLinkMessage:
+        c = self.controls(u, euler_rad, thrust)
         return mavlink.MAVLink_set_actuator_control_target_message(
             time_usec, 0, target[0], target[1], [c[0], c[1], c[2], c[3], 0.0, 0.0, 0.0, 0.0]
         )
@@ -93,9 +107,11 @@ class RatesOutput:
         lim = self.rate_limit_rad_s
         return (max(-lim, min(lim, p)), max(-lim, min(lim, q)), max(-lim, min(lim, r)))
 
-    def message(self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage:
+    def message(
+        self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int], thrust: float | None = None
+    ) -> MAVLinkMessage:
         p, q, r = self.body_rates(u, euler_rad)
-        thrust = tilt_compensated_thrust(self.hover_thrust, euler_rad, self.max_thrust_factor)
+        thrust = _thrust_field(thrust, self.hover_thrust, euler_rad, self.max_thrust_factor)
         return mavlink.MAVLink_set_attitude_target_message(
             (time_usec // 1000) & 0xFFFFFFFF, target[0], target[1], ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0],
             p, q, r, thrust,
@@ -120,9 +136,11 @@ class AttitudeOutput:
         r, p, y = (x if math.isfinite(x) else 0.0 for x in u)
         return (max(-lim, min(lim, r)), max(-lim, min(lim, p)), math.remainder(y, 2.0 * math.pi))
 
-    def message(self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage:
+    def message(
+        self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int], thrust: float | None = None
+    ) -> MAVLinkMessage:
         q = quat_from_euler(*self.angles(u))
-        thrust = tilt_compensated_thrust(self.hover_thrust, euler_rad, self.max_thrust_factor)
+        thrust = _thrust_field(thrust, self.hover_thrust, euler_rad, self.max_thrust_factor)
         return mavlink.MAVLink_set_attitude_target_message(
             (time_usec // 1000) & 0xFFFFFFFF, target[0], target[1], RATES_IGNORE, list(q), 0.0, 0.0, 0.0, thrust
         )

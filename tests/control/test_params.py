@@ -7,14 +7,14 @@ from pathlib import Path
 import pytest
 
 from offboard.control.errors import DesignError, ParameterError
-from offboard.control.params import PARAMS_DIR, load_param_set
+from offboard.control.params import load_param_set, shipped_sets
 from offboard.control.vehicle import VehicleParams
 
 
-@pytest.mark.parametrize("path", sorted(PARAMS_DIR.glob("*.toml")), ids=lambda p: p.stem)
-def test_every_shipped_set_loads_and_is_a_usable_design(path: Path) -> None:
-    p = load_param_set(path)
-    assert p.name == path.stem
+@pytest.mark.parametrize("name", shipped_sets())
+def test_every_shipped_set_loads_and_is_a_usable_design(name: str) -> None:
+    p = load_param_set(name)
+    assert p.name == name
     d = p.design_at()
     assert all(abs(z) < 1 for z in d.closed_loop_poles)
     for ts in (0.004, 0.01):

@@ -75,7 +75,8 @@ def test_mavsdk_connects_reads_arms_and_flies_offboard(start_bridge: Callable[..
     b = start_bridge("--flavour", "px4", "--params", str(f))
     out = asyncio.run(fly(b.port))
     e0 = out["initial"]
-    assert (e0.roll_deg, e0.pitch_deg, e0.yaw_deg) == pytest.approx((5.0, -3.0, 10.0), abs=0.01)  # type: ignore[attr-defined]
+    # the parameter file's initial attitude is in the paper's z-up frames; MAVSDK reads NED/FRD (φ, −θ, −ψ)
+    assert (e0.roll_deg, e0.pitch_deg, e0.yaw_deg) == pytest.approx((5.0, 3.0, -10.0), abs=0.01)  # type: ignore[attr-defined]
     assert out["armed"] is True
     assert out["mode_offboard"] == FlightMode.OFFBOARD
     # -10 deg/s of roll: about -10 deg per second of telemetry time (timestamps, not wall clock)

@@ -13,9 +13,9 @@ from dataclasses import replace
 from typing import Any
 
 from offboard.control.params import ParamSet
-from offboard.sim.metrics import AXES, axis_metrics
-from offboard.sim.runner import run_variant
-from offboard.sim.scenario import Scenario
+from offboard.experiments.metrics import AXES, axis_metrics
+from offboard.experiments.runner import run_variant
+from offboard.experiments.scenario import Scenario
 from sim_bridge.disturbance import to_angular_acceleration
 
 __all__ = ["disturbance_capacity", "static_authority"]

@@ -9,9 +9,9 @@ from typing import Any
 
 from offboard.control.design import ControllerDesign
 from offboard.control.params import ParamSet
-from offboard.sim.metrics import AXES, axis_metrics
-from offboard.sim.runner import VARIANTS, Trace, run_variant
-from offboard.sim.scenario import Scenario
+from offboard.experiments.metrics import AXES, axis_metrics
+from offboard.experiments.runner import VARIANTS, Trace, run_variant
+from offboard.experiments.scenario import Scenario
 
 __all__ = ["ExperimentResult", "run_experiment"]
 

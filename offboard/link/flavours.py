@@ -1,9 +1,14 @@
-"""How each imitated autopilot names and encodes its flight modes, and what it accepts.
+"""Autopilot facts, in one place: mode numbers, what each mode does, thrust semantics, parameters.
 
 PX4 (autopilot id 12): custom_mode = main_mode << 16 | sub_mode << 24 (px4_custom_mode.h);
-OFFBOARD = 0x00060000. ArduPilot Copter (autopilot id 3): custom_mode = the mode number
-(GUIDED = 4, GUIDED_NOGPS = 20). Every mode of the bundled plant is one of three behaviours:
-follow external setpoints, hold level attitude at constant altitude, or descend level.
+OFFBOARD = 0x00060000, Hold = AUTO_LOITER (main 4, sub 3). ArduPilot Copter (autopilot id 3):
+custom_mode = the mode number (GUIDED = 4, BRAKE = 17, GUIDED_NOGPS = 20). The offboard service
+(the client) and sim_bridge (the emulation) both read them from here. Every mode of the bundled
+plant is one of three behaviours: follow external setpoints, hold level attitude at constant
+altitude, or descend level.
+
+Thrust in SET_ATTITUDE_TARGET: PX4 takes normalized collective thrust (0..1, hover ≈
+MPC_THR_HOVER); ArduPilot Copter a climb rate (0.5 = hold) unless GUID_OPTIONS bit 3 is set.
 """
 
 from __future__ import annotations
@@ -14,7 +19,18 @@ from typing import Literal
 
 from offboard.link.mavlink import mavlink
 
-__all__ = ["Behaviour", "FlavourSpec", "Mode", "flavour_spec"]
+__all__ = [
+    "AP_GUID_OPTIONS_THRUST",
+    "PX4_LOSS_ACTIONS_WITHOUT_PILOT",
+    "PX4_OFFBOARD_LOSS_ACTIONS",
+    "PX4_RCL_EXCEPT_OFFBOARD",
+    "STICK_MODES",
+    "Behaviour",
+    "FlavourSpec",
+    "Mode",
+    "flavour_for_autopilot",
+    "flavour_spec",
+]
 
 FlavourName = Literal["px4", "ardupilot"]
 
@@ -40,6 +56,7 @@ _PX4_MODES = (
     Mode("MANUAL", _px4(1), Behaviour.LEVEL_HOLD),
     Mode("ALTCTL", _px4(2), Behaviour.LEVEL_HOLD),
     Mode("POSCTL", _px4(3), Behaviour.LEVEL_HOLD),
+    Mode("TAKEOFF", _px4(4, 2), Behaviour.LEVEL_HOLD),
     Mode("LOITER", _px4(4, 3), Behaviour.LEVEL_HOLD),
     Mode("RTL", _px4(4, 5), Behaviour.LEVEL_HOLD),
     Mode("LAND", _px4(4, 6), Behaviour.LAND),
@@ -57,17 +74,22 @@ _AP_MODES = (
     Mode("GUIDED_NOGPS", 20, Behaviour.EXTERNAL),
 )
 
-# COM_OBL_RC_ACT (PX4): what to do when the offboard stream is lost.
+# COM_OBL_RC_ACT (PX4 failsafe.cpp, fromOffboardLossActParam): the mode entered when the
+# offboard stream is lost. 0-2 are stick modes: without RC they hold nothing by themselves.
 PX4_OFFBOARD_LOSS_ACTIONS = {
     0: "POSCTL",
     1: "ALTCTL",
-    2: "MANUAL",
+    2: "STABILIZED",
     3: "RTL",
     4: "LAND",
     5: "LOITER",
-    6: "DISARM",
+    6: "DISARM",  # Terminate
     7: "DISARM",
 }
+PX4_LOSS_ACTIONS_WITHOUT_PILOT = (3, 4, 5)  # RTL, Land, Hold: fly on without sticks
+PX4_RCL_EXCEPT_OFFBOARD = 4  # COM_RCL_EXCEPT bit 2: RC loss ignored in Offboard
+AP_GUID_OPTIONS_THRUST = 8  # GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
+STICK_MODES = {"px4": ("POSCTL", "ALTCTL", "STABILIZED"), "ardupilot": ("LOITER", "ALT_HOLD", "STABILIZE")}
 
 
 @dataclass(frozen=True, slots=True)
@@ -77,6 +99,17 @@ class FlavourSpec:
     modes: tuple[Mode, ...]
     boot_mode: str
     level_mode: str  # the level-hold fallback mode
+    external_mode: str  # where attitude setpoints are flown: OFFBOARD / GUIDED_NOGPS
+    hold_modes: tuple[str, ...]  # hand-back, in order of preference: need no pilot input
+    hover_param: str  # the autopilot's hover-thrust parameter
+    loss_timeout_param: str  # how long the autopilot waits for a setpoint before its own failsafe
+
+    def set_mode_params(self, mode: Mode) -> tuple[float, float, float]:
+        """param1..3 of MAV_CMD_DO_SET_MODE that select ``mode``."""
+        custom = float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED)
+        if self.name == "px4":
+            return custom, float((mode.custom_mode >> 16) & 0xFF), float((mode.custom_mode >> 24) & 0xFF)
+        return custom, float(mode.custom_mode), 0.0
 
     def mode_by_name(self, name: str) -> Mode | None:
         return next((m for m in self.modes if m.name == name), None)
@@ -130,9 +163,32 @@ class FlavourSpec:
 
 def flavour_spec(name: str) -> FlavourSpec:
     if name == "px4":
-        return FlavourSpec("px4", mavlink.MAV_AUTOPILOT_PX4, _PX4_MODES, boot_mode="POSCTL", level_mode="ALTCTL")
+        return FlavourSpec(
+            "px4",
+            mavlink.MAV_AUTOPILOT_PX4,
+            _PX4_MODES,
+            boot_mode="POSCTL",
+            level_mode="ALTCTL",
+            external_mode="OFFBOARD",
+            hold_modes=("LOITER",),
+            hover_param="MPC_THR_HOVER",
+            loss_timeout_param="COM_OF_LOSS_T",
+        )
     if name == "ardupilot":
         return FlavourSpec(
-            "ardupilot", mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA, _AP_MODES, boot_mode="STABILIZE", level_mode="ALT_HOLD"
+            "ardupilot",
+            mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA,
+            _AP_MODES,
+            boot_mode="STABILIZE",
+            level_mode="ALT_HOLD",
+            external_mode="GUIDED_NOGPS",
+            hold_modes=("BRAKE", "GUIDED"),
+            hover_param="MOT_THST_HOVER",
+            loss_timeout_param="GUID_TIMEOUT",
         )
     raise ValueError(f"unknown flavour {name!r}: use px4 or ardupilot")
+
+
+def flavour_for_autopilot(autopilot: int) -> FlavourSpec:
+    """The flavour a HEARTBEAT's ``autopilot`` field names (PX4, else ArduPilot's conventions)."""
+    return flavour_spec("px4" if autopilot == mavlink.MAV_AUTOPILOT_PX4 else "ardupilot")

@@ -1,4 +1,4 @@
-"""Figures of merit of the Sec. VI experiment, per axis, from a :class:`~offboard.sim.runner.Trace`.
+"""Figures of merit of the Sec. VI experiment, per axis, from a :class:`~offboard.experiments.runner.Trace`.
 
 Windows follow the disturbance schedule: constant step at 5 s, eq. (30) from 8 s. Eq. (30)
 jumps from 10 to ≈17.6 at 8 s, so the [8, 20] s peak is set by that jump; the [8.5, 20] s
@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from offboard.sim.runner import Trace
+from offboard.experiments.runner import Trace
 
 __all__ = ["AXES", "METRIC_NAMES", "axis_metrics", "settle_time"]
 

@@ -19,7 +19,7 @@ from offboard.control.design import ControllerDesign
 from offboard.control.kinematics import largest_angle_rad
 from offboard.control.model import TorqueModel, Vec3
 from offboard.control.params import ParamSet
-from offboard.sim.scenario import Scenario
+from offboard.experiments.scenario import Scenario
 from sim_bridge.disturbance import Profile, to_angular_acceleration
 from sim_bridge.dynamics import QuadrotorPlant
 

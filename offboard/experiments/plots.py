@@ -15,8 +15,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from offboard.sim.experiment import ExperimentResult
-from offboard.sim.metrics import AXES
+from offboard.experiments.experiment import ExperimentResult
+from offboard.experiments.metrics import AXES
 
 __all__ = ["write_figures"]
 

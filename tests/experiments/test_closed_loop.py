@@ -10,9 +10,9 @@ import pytest
 from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.model import TorqueModel
 from offboard.control.params import load_param_set
-from offboard.sim.metrics import AXES, axis_metrics
-from offboard.sim.runner import run_variant
-from offboard.sim.scenario import Scenario
+from offboard.experiments.metrics import AXES, axis_metrics
+from offboard.experiments.runner import run_variant
+from offboard.experiments.scenario import Scenario
 from sim_bridge.disturbance import constant_profile
 from sim_bridge.dynamics import QuadrotorPlant
 
@@ -55,8 +55,8 @@ def test_omega_r_feedback_matters_only_for_roll_and_pitch_in_the_start_transient
     import numpy as np
 
     from offboard.control.params import load_param_set
-    from offboard.sim.runner import run_variant
-    from offboard.sim.scenario import Scenario
+    from offboard.experiments.runner import run_variant
+    from offboard.experiments.scenario import Scenario
 
     pset = load_param_set("paper")
     sc = Scenario.from_param_set(pset).with_overrides(duration_s=2.0)

@@ -30,16 +30,19 @@ import numpy as np
 from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput
 from offboard.control.design import ControllerDesign
 from offboard.control.errors import ControlError
-from offboard.control.model import AttitudeLoopModel, PlantModel, RateLoopModel, TorqueModel, Vec3
-from offboard.control.params import ParamSet
+from offboard.control.model import Vec3
+from offboard.control.params import InnerLoopConfig, ParamSet
+from offboard.experiments.experiment import ExperimentResult, run_experiment
+from offboard.experiments.runner import VARIANTS, Trace, TraceRecorder
+from offboard.experiments.scenario import Scenario
+from offboard.link.flavours import AP_GUID_OPTIONS_THRUST, flavour_spec
+from offboard.link.frames import ned_from_paper
 from offboard.link.mavlink import mavlink
 from offboard.link.params import encode_param_value
 from offboard.link.session import AutopilotSession, LinkTimeoutError
 from offboard.service.loop import ControlLoop
-from offboard.service.output import ActuatorOutput, AttitudeOutput, OutputEncoder, RatesOutput
-from offboard.sim.experiment import ExperimentResult, run_experiment
-from offboard.sim.runner import VARIANTS, Trace, TraceRecorder
-from offboard.sim.scenario import Scenario
+from offboard.service.modes import OUTPUT_MODES, output_setup
+from offboard.service.output import OutputEncoder
 from sim_bridge.disturbance import to_angular_acceleration
 
 __all__ = ["LoopbackError", "LoopbackStats", "OutputMode", "compare_with_offline", "run_loopback"]
@@ -50,7 +53,6 @@ M = mavlink
 UNSATURATED_U_SCALE = 1e6  # SIM_U_MAX when the scenario has no limit (the largest the plant accepts)
 _DIST_TYPE = {"zero": 0, "paper": 2}
 _DIST_UNIT = {"torque": 0, "acceleration": 1, "channel": 2}
-OUTPUT_MODES = ("actuator", "rates", "attitude")
 TILT_LIMIT_RAD = math.radians(45.0)  # attitude mode: the largest roll/pitch setpoint sent
 INNER_LOOP_HZ = 500.0  # the bundled autopilot's attitude/rate loops in rates mode, like PX4's
 RATE_LIMIT_RAD_S = 3.5  # SIM_RATE_MAX: the autopilot clamps body-rate setpoints here
@@ -65,14 +67,11 @@ class OutputMode:
     att_gain: float = 6.0  # attitude: the autopilot's attitude P gain (SIM_ATT_P; PX4 MC_ROLL_P is 6.5)
 
     @property
-    def omega_n_rad_s(self) -> float:
-        """Attitude mode: P attitude loop over a first-order rate loop, ω_n² = K_a/τ."""
-        return math.sqrt(self.att_gain / self.tau_s)
-
-    @property
-    def zeta(self) -> float:
-        """Attitude mode: 2ζω_n = 1/τ."""
-        return 1.0 / (2.0 * self.tau_s * self.omega_n_rad_s)
+    def inner_loop(self) -> InnerLoopConfig:
+        """The bundled autopilot's loops as the controller models them (attitude: ω_n² = K_a/τ, 2ζω_n = 1/τ)."""
+        return InnerLoopConfig.from_tau_and_gain(
+            self.tau_s, self.att_gain, rate_limit_rad_s=RATE_LIMIT_RAD_S, tilt_limit_rad=TILT_LIMIT_RAD
+        )
 
     def __post_init__(self) -> None:
         if self.name not in OUTPUT_MODES:
@@ -121,7 +120,7 @@ def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str, mode: Output
         steps = round(ts / 0.001)
         plant_ts = ts / steps if steps >= 1 and abs(steps * 0.001 - ts) < 1e-12 else ts
         inner_hz = min(INNER_LOOP_HZ, 1.0 / plant_ts)
-    deg = [math.degrees(x) for x in scenario.initial_euler_rad]
+    deg = [math.degrees(x) for x in ned_from_paper(scenario.initial_euler_rad)]  # the bridge speaks NED
     if any(r != 0.0 for r in scenario.initial_rate_rad_s):
         raise LoopbackError("loopback starts the plant at rest (initial rates must be 0)")
     params = [
@@ -156,7 +155,7 @@ def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str, mode: Output
     if flavour == "px4":
         params.append(("COM_OF_LOSS_T", 1.0))
     else:  # thrust is thrust (not a climb rate), like PX4's, so one encoder serves both
-        params += [("GUID_TIMEOUT", 3.0), ("GUID_OPTIONS", 8)]
+        params += [("GUID_TIMEOUT", 3.0), ("GUID_OPTIONS", AP_GUID_OPTIONS_THRUST)]
     return params
 
 
@@ -190,14 +189,24 @@ async def _stream_and_engage(session: AutopilotSession, output: OutputEncoder, e
         raise LoopbackError("the plant does not answer setpoints: is sim-bridge running with --lockstep?") from None
     finally:
         unsubscribe()
-    if session.flavour == "px4":
-        await session.command_ok(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6, 0)
-        want = "OFFBOARD"
-    else:
-        await session.command_ok(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 20)
-        want = "GUIDED_NOGPS"
+    spec = flavour_spec(session.flavour or "px4")
+    want = spec.external_mode
+    mode = spec.mode_by_name(want)
+    assert mode is not None
+    await session.command_ok(M.MAV_CMD_DO_SET_MODE, *spec.set_mode_params(mode))
     await session.wait_until(lambda: session.mode == want, 5.0, f"mode {want}")
     await session.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+
+
+def _in_paper_frame(meas: AttitudeMeasurement, out: ControlOutput) -> tuple[AttitudeMeasurement, ControlOutput]:
+    """A sample flown in NED/FRD, in the paper's frames (pitch and yaw flip: offboard.link.frames)."""
+    f = ned_from_paper
+    return (
+        AttitudeMeasurement(f(meas.euler_rad), f(meas.euler_rate_rad_s), meas.omega_r_rad_s),
+        out._replace(
+            u=f(out.u), u_demand=f(out.u_demand), v=f(out.v), d_hat=f(out.d_hat), error_rad=f(out.error_rad)
+        ),
+    )
 
 
 async def _fly_variant(
@@ -212,53 +221,47 @@ async def _fly_variant(
 ) -> tuple[Trace, LoopbackStats]:
     ts = scenario.ts_s
     believed = pset.vehicle.scaled(scenario.knowledge_factor)
-    model: PlantModel
-    output: OutputEncoder
-    if mode.name == "rates":
-        # u is an Euler-rate setpoint (rad/s), limited where the autopilot clamps it
-        model = RateLoopModel(mode.tau_s, ts)
-        u_limit = (RATE_LIMIT_RAD_S,) * 3
-        output = RatesOutput(RATE_LIMIT_RAD_S, hover_thrust=hover_thrust)
-    elif mode.name == "attitude":
-        # u is a ZYX Euler-angle setpoint (rad), tilt-limited; yaw is free
-        model = AttitudeLoopModel(mode.omega_n_rad_s, mode.zeta, ts)
-        u_limit = (TILT_LIMIT_RAD, TILT_LIMIT_RAD, math.inf)
-        output = AttitudeOutput(TILT_LIMIT_RAD, hover_thrust=hover_thrust)
-    else:
-        model = TorqueModel(believed, ts)
-        # the plant cannot take more than SIM_U_MAX: an "unsaturated" run is limited there, and the
-        # controller knows it (so its NDO and anti-windup see the command actually applied)
-        u_limit = (
-            min(scenario.saturation[0], UNSATURATED_U_SCALE),
-            min(scenario.saturation[1], UNSATURATED_U_SCALE),
-            min(scenario.saturation[2], UNSATURATED_U_SCALE),
-        )
-        output = ActuatorOutput(_u_scale(scenario), hover_thrust=hover_thrust)
+    # rates: u is an Euler-rate setpoint limited where the autopilot clamps it; attitude: a ZYX
+    # Euler-angle setpoint, tilt-limited, yaw free; actuator: the plant cannot take more than
+    # SIM_U_MAX, so an "unsaturated" run is limited there and the controller knows it (its NDO and
+    # anti-windup see the command actually applied)
+    setup = output_setup(
+        mode.name,
+        mode.inner_loop,
+        ts,
+        vehicle=believed,
+        u_scale=_u_scale(scenario),
+        u_limit=tuple(min(s, UNSATURATED_U_SCALE) for s in scenario.saturation)  # type: ignore[arg-type]
+        if mode.name == "actuator"
+        else None,
+        hover_thrust=hover_thrust,
+    )
+    output = setup.encoder
     controller = AttitudeController(
         design,
-        model,
-        u_limit=u_limit,
+        setup.model,
+        u_limit=setup.u_limit,
         d_hat_bound_rad_s2=scenario.d_hat_bound_rad_s2,
         disturbance=VARIANTS[variant],
     )
     profile = scenario.profile()
     conv_true = to_angular_acceleration(scenario.disturbance_unit, pset.vehicle)
 
-    def known(t: float) -> Vec3:
+    def known(t: float) -> Vec3:  # the controller flies NED angles; the profile acts on the paper's
         d = profile(t)
-        return (d[0] * conv_true[0], d[1] * conv_true[1], d[2] * conv_true[2])
+        return ned_from_paper((d[0] * conv_true[0], d[1] * conv_true[1], d[2] * conv_true[2]))
 
     recorder = TraceRecorder(ts, profile, to_angular_acceleration(scenario.disturbance_unit, believed))
     n = scenario.n_samples
     report_every = max(1, n // 100)
 
     def record(k: int, meas: AttitudeMeasurement, out: ControlOutput) -> None:
-        recorder.record(k, meas, out)
+        recorder.record(k, *_in_paper_frame(meas, out))  # traces compare with the offline run
         if progress is not None and (k + 1) % report_every == 0:
             progress(report_every)
 
     await _reset_plant(session)
-    await _stream_and_engage(session, output, scenario.initial_euler_rad)
+    await _stream_and_engage(session, output, ned_from_paper(scenario.initial_euler_rad))
     loop = ControlLoop(
         session,
         controller,
@@ -324,7 +327,7 @@ async def _run(
             raise LoopbackError("the plant at the other end does not run in lockstep (start sim-bridge --lockstep)")
         await _prepare(session, _plant_params(pset, scenario, actual, mode))
         # thrust is normalized to the autopilot's own hover estimate (u1 = m g / (cos φ cos θ) as offline)
-        hover = await session.get_param("MPC_THR_HOVER" if actual == "px4" else "MOT_THST_HOVER")
+        hover = await session.get_param(flavour_spec(actual).hover_param)
         traces: dict[str, Trace] = {}
         stats: dict[str, LoopbackStats] = {}
         for v in variants:

@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from offboard.sim.metrics import METRIC_NAMES
+from offboard.experiments.metrics import METRIC_NAMES
 
 AXES = ("roll", "pitch", "yaw")
 VARIANTS = ("ndo", "no_ndo", "full_info")
