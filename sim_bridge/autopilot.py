@@ -24,7 +24,14 @@ from typing import Literal
 
 from offboard.control.model import Vec3
 from offboard.control.vehicle import VehicleParams
-from offboard.link.flavours import AP_GUID_OPTIONS_THRUST, PX4_OFFBOARD_LOSS_ACTIONS, Behaviour, FlavourSpec, Mode
+from offboard.link.flavours import (
+    AP_GUID_OPTIONS_THRUST,
+    PX4_LOSS_ACTIONS_WITHOUT_PILOT,
+    PX4_OFFBOARD_LOSS_ACTIONS,
+    Behaviour,
+    FlavourSpec,
+    Mode,
+)
 from offboard.link.frames import Quat, euler_from_quat, ned_from_paper, quat_from_euler, quat_is_unit, quat_normalized
 from offboard.link.mavlink import mavlink
 from offboard.link.params import ParamTable
@@ -84,6 +91,8 @@ class Autopilot:
         self.mode: Mode = mode
         self.failsafe = False
         self.guided_levelled = False
+        self.no_fallback_since_s: float | None = None
+        self.takeoff_alt_m: float | None = None
         self.setpoint = Setpoint()
         self.last_proof_of_life_s = -math.inf
         self.armed_at_s = 0.0
@@ -262,6 +271,10 @@ class Autopilot:
         if not force:
             if not all(math.isfinite(x) for x in self.plant.state):
                 return DENIED, "Arming denied: state not finite"
+            if now < self.params["SIM_ARM_DELAY"]:
+                msg = f"Arming denied: estimator not ready ({self.params['SIM_ARM_DELAY'] - now:.0f} s)"
+                self.events.append(Event(SEV_CRITICAL, msg))
+                return DENIED, msg
             if self.tilt_deg > self.params["SIM_ARM_TILT"]:
                 msg = f"Arming denied: tilt {self.tilt_deg:.0f} deg > SIM_ARM_TILT {self.params['SIM_ARM_TILT']:.0f}"
                 self.events.append(Event(SEV_CRITICAL, msg))
@@ -293,10 +306,29 @@ class Autopilot:
     def _enter(self, mode: Mode) -> None:
         if mode != self.mode:
             self.loops.reset()
+            self.takeoff_alt_m = None
         self.mode = mode
         self.failsafe = False
         self.guided_levelled = False
         self.hold_yaw = self.euler[2]
+
+    def takeoff(self, alt_m: float) -> tuple[int, str]:
+        """ArduPilot's MAV_CMD_NAV_TAKEOFF: in GUIDED, armed, climb level to ``alt_m`` above here and hold."""
+        if self.flavour.name != "ardupilot" or self.mode.name != "GUIDED":
+            return DENIED, "take-off only in GUIDED"
+        if not self.armed:
+            return DENIED, "take-off needs the vehicle armed"
+        if not (math.isfinite(alt_m) and 0.0 < alt_m <= 100.0):
+            return DENIED, "take-off altitude must be in (0, 100] m"
+        self.takeoff_alt_m = self.plant.state[2] + alt_m
+        self.hold_yaw = self.euler[2]
+        self.events.append(Event(SEV_INFO, f"Takeoff to {alt_m:.1f} m"))
+        return ACCEPTED, "taking off"
+
+    @property
+    def landed(self) -> bool:
+        s = self.plant.state
+        return s[2] <= 1e-3 and s[5] <= 1e-3
 
     # -- setpoints ---------------------------------------------------------------------------
     def on_attitude_target(
@@ -334,6 +366,7 @@ class Autopilot:
             )
         sp.thrust = max(0.0, min(1.0, thr))
         sp.received_s = now
+        self.takeoff_alt_m = None  # ArduPilot: an attitude target ends a GUIDED take-off
         self.counters.setpoints_accepted += 1
         if self.flavour.proof_of_life(type_mask):
             self.last_proof_of_life_s = now
@@ -367,10 +400,21 @@ class Autopilot:
         stale = now - self.setpoint.received_s > self.offboard_timeout_s
         if self.flavour.name == "px4":
             stale = now - self.last_proof_of_life_s > self.offboard_timeout_s
-            if stale:
-                action = PX4_OFFBOARD_LOSS_ACTIONS.get(int(self.params["COM_OBL_RC_ACT"]), "ALTCTL")
-                self.counters.failsafes += 1
+            if not stale:
+                self.no_fallback_since_s = None
+            if stale and self.no_fallback_since_s is None:
+                code = int(self.params["COM_OBL_RC_ACT"])
+                action = PX4_OFFBOARD_LOSS_ACTIONS.get(code, "POSCTL")
                 age = now - self.last_proof_of_life_s
+                if code not in PX4_LOSS_ACTIONS_WITHOUT_PILOT and action != "DISARM":
+                    # a stick mode with no RC to fly it: PX4 SITL was seen to keep flying the last
+                    # setpoint (notes.md §2); the bridge does the same, and says so once
+                    self.no_fallback_since_s = now
+                    self.events.append(
+                        Event(SEV_CRITICAL, f"Offboard lost ({age:.2f} s): no RC for COM_OBL_RC_ACT {code}")
+                    )
+                    return
+                self.counters.failsafes += 1
                 self.events.append(Event(SEV_CRITICAL, f"Failsafe activated: offboard signal lost ({age:.2f} s)"))
                 if action == "DISARM":
                     self._enter(self.flavour.mode_by_name(self.flavour.level_mode))  # type: ignore[arg-type]
@@ -405,7 +449,7 @@ class Autopilot:
         sp = self.setpoint
         if behaviour is Behaviour.EXTERNAL and self.guided_levelled:
             behaviour = Behaviour.LEVEL_HOLD
-        if behaviour is Behaviour.EXTERNAL and sp.received_s == -math.inf:
+        if behaviour is Behaviour.EXTERNAL and (sp.received_s == -math.inf or self.takeoff_alt_m is not None):
             behaviour = Behaviour.LEVEL_HOLD
         if behaviour is Behaviour.EXTERNAL and sp.kind == "actuator":
             lim = gains.u_max
@@ -427,7 +471,10 @@ class Autopilot:
         else:
             self.att_sp = quat_from_euler(0.0, 0.0, self.hold_yaw)
             self.rate_sp = InnerLoops.attitude_to_rates(self.att_sp, self.euler, gains)
-            self._u1 = self._climb_to_u1(-0.7 if behaviour is Behaviour.LAND else 0.0)
+            climb = -0.7 if behaviour is Behaviour.LAND else 0.0
+            if self.takeoff_alt_m is not None:
+                climb = max(-1.0, min(1.0, self.takeoff_alt_m - self.plant.state[2]))
+            self._u1 = self._climb_to_u1(climb)
             self.thrust_sp = self._u1 / (self.vehicle.m_kg * self.vehicle.g_m_s2) * self.hover_thrust
         self._moments = self.loops.rates_to_moments(
             self.rate_sp, self.euler, self.euler_rate, dt_inner, gains, inertia, arm
@@ -447,6 +494,7 @@ class Autopilot:
             self._compute_inputs(max(self._inner_accum, dt))
             self._inner_accum = 0.0
         self.plant.advance(dt, self._u1, self._moments, RK4_SUBSTEPS)
+        self._ground()
         self.u_applied = self.plant.u_applied
         if not all(math.isfinite(x) for x in self.plant.state):
             self.events.append(Event(SEV_CRITICAL, "SIM: state became non-finite; plant reset"))
@@ -454,6 +502,14 @@ class Autopilot:
             self.reset()
             return
         self.sensor.sample(self.euler, self.euler_rate)
+
+    def _ground(self) -> None:
+        """The ground at z = 0: the vehicle rests on it (no sinking through, no sliding)."""
+        s = self.plant.state
+        if s[2] < 0.0:
+            s[2] = 0.0
+            s[3] = s[4] = 0.0
+            s[5] = max(0.0, s[5])
 
     def attitude_target_euler(self) -> Vec3:
         return euler_from_quat(self.att_sp)

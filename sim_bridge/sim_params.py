@@ -82,6 +82,9 @@ def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
         ParamSpec("SIM_INIT_PITCH", float(init[1]), -80.0, 80.0, description="initial pitch, deg, NED (on reset)"),
         ParamSpec("SIM_INIT_YAW", float(init[2]), -180.0, 180.0, description="initial yaw, deg, NED (on reset)"),
         ParamSpec("SIM_ARM_TILT", 45.0, 0.0, 90.0, description="arming refused beyond this tilt, deg"),
+        ParamSpec(
+            "SIM_ARM_DELAY", 0.0, 0.0, 600.0, description="arming refused until this long after boot, s (EKF/GPS)"
+        ),
         ParamSpec("SIM_RESET", 0, 0, 1, "int32", "set 1 (disarmed) to reset the plant to SIM_INIT_*"),
         ParamSpec("SIM_NOISE_ATT", 0.0, 0.0, 10.0, description="reported Euler-angle noise, deg (1 sigma)"),
         ParamSpec("SIM_NOISE_RATE", 0.0, 0.0, 100.0, description="reported body-rate noise, deg/s (1 sigma)"),
@@ -93,12 +96,14 @@ def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
             ParamSpec("COM_OF_LOSS_T", 1.0, 0.0, 60.0, description="offboard loss timeout, s"),
             ParamSpec(
                 "COM_OBL_RC_ACT",
-                1,
+                0,
                 0,
                 7,
                 "int32",
-                "offboard loss action: 0 Position, 1 Altitude, 2 Manual, 3 RTL, 4 Land, 5 Hold, 6/7 Disarm",
+                "offboard loss action (PX4 default 0): 0 Position, 1 Altitude, 2 Stabilized, 3 RTL, 4 Land, "
+                "5 Hold, 6 Terminate, 7 Disarm; 0-2 need RC, which the simulated vehicle has not",
             ),
+            ParamSpec("COM_RCL_EXCEPT", 0, 0, 31, "int32", "RC loss exceptions: bit 2 (4) = Offboard"),
             ParamSpec("MPC_THR_HOVER", 0.5, 0.1, 0.8, description="hover thrust (normalized)"),
         ]
     else:

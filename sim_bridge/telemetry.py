@@ -99,7 +99,7 @@ def home_position(ap: Autopilot) -> MAVLinkMessage:
 
 
 def extended_sys_state(ap: Autopilot) -> MAVLinkMessage:
-    landed = mavlink.MAV_LANDED_STATE_IN_AIR if ap.armed else mavlink.MAV_LANDED_STATE_ON_GROUND
+    landed = mavlink.MAV_LANDED_STATE_IN_AIR if ap.armed and not ap.landed else mavlink.MAV_LANDED_STATE_ON_GROUND
     return mavlink.MAVLink_extended_sys_state_message(mavlink.MAV_VTOL_STATE_UNDEFINED, landed)
 
 

@@ -26,6 +26,7 @@ def test_px4_failsafe_real_time(start_bridge: Callable[..., Bridge]) -> None:
     b = start_bridge("--flavour", "px4")
     m = gcs(b.port)
     set_param(m, "COM_OF_LOSS_T", 0.5)
+    set_px4_int_param(m, "COM_OBL_RC_ACT", 5)  # Hold
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     for _ in range(20):
         m.mav.set_attitude_target_send(0, 1, 1, 0, (1, 0, 0, 0), 0, 0, 0, 0.5)
@@ -50,7 +51,7 @@ def test_px4_failsafe_real_time(start_bridge: Callable[..., Bridge]) -> None:
     age = float(re.search(r"\(([\d.]+) s\)", st.text).group(1))  # type: ignore[union-attr]
     assert 0.5 <= age <= 0.52  # in simulated time the check is exact to a plant step
     hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.get_srcComponent() == 1)
-    assert mavutil.mode_string_v10(hb) == "ALTCTL"  # COM_OBL_RC_ACT = 1: level hold
+    assert mavutil.mode_string_v10(hb) == "LOITER"  # COM_OBL_RC_ACT = 5: Hold
     assert hb.system_status == M.MAV_STATE_CRITICAL
     assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
 
@@ -110,3 +111,21 @@ def test_ardupilot_levels_after_guid_timeout(start_bridge: Callable[..., Bridge]
     assert abs(att.roll) < 0.01  # levelled
     hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.get_srcComponent() == 1)
     assert mavutil.mode_string_v10(hb) == "GUIDED"  # ArduPilot stays in Guided
+
+
+def test_px4_default_loss_action_needs_rc_and_never_fires(start_bridge: Callable[..., Bridge]) -> None:
+    """PX4's default COM_OBL_RC_ACT = 0 (Position) needs sticks: as seen on PX4 SITL without RC, the vehicle
+    stays in OFFBOARD flying its last setpoint — which is why `offboard run` refuses that configuration."""
+    b = start_bridge("--flavour", "px4", "--lockstep")
+    m = gcs(b.port)
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    for _ in range(50):
+        m.mav.set_attitude_target_send(0, 1, 1, 0, (1, 0, 0, 0), 0, 0, 0, 0.5)
+        assert recv(m, "ATTITUDE", 2.0) is not None
+    assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == 0
+    drain(m)
+    lockstep_step(m, 1500)
+    st = recv(m, "STATUSTEXT", 2.0, lambda s: "Offboard lost" in s.text)
+    assert st is not None and "no RC for COM_OBL_RC_ACT 0" in st.text
+    hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.get_srcComponent() == 1)
+    assert mavutil.mode_string_v10(hb) == "OFFBOARD"

@@ -1,0 +1,306 @@
+"""The flight loop: each ATTITUDE from the vehicle is answered at once by one setpoint computed from it.
+
+Runs inside the datagram callback (no timer between a sample and its answer), so the vehicle's
+stream is the clock and our stream is the deadman: no ATTITUDE, no setpoint, and the autopilot's
+own offboard-loss failsafe takes over. What each sample does is decided by its ``time_boot_ms``
+(:class:`~offboard.service.timing.SampleClock`) and by whether the service is in control:
+
+* **standby** (not in control; PX4 only, since PX4 refuses OFFBOARD without a stream): a level
+  attitude setpoint at the current heading with the vertical loop's thrust — what PX4 flies in
+  the second between a pilot's switch to OFFBOARD and our seeing it in HEARTBEAT;
+* **in control**: NDO + law (24) + pre-controller, the axes not flown by the law held (zero rate /
+  level / the heading held at engage), the thrust from the vertical loop;
+* **invalid sample** (non-finite, gimbal lock): the last valid command's meaning is held (rates:
+  zero body rates, i.e. hold the attitude; attitude and actuator: the last valid setpoint) and the
+  controller is reset when valid samples return;
+* **out of the envelope** (tilt or rate) or **diverged**: the supervisor is told (``on_trip``) and
+  the sample is answered with the standby setpoint until it hands the vehicle back.
+
+Nothing non-finite or out of limits is ever sent: the encoders clamp, and this loop checks.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput
+from offboard.control.design import ControllerDesign
+from offboard.control.kinematics import euler_rates_from_body_rates
+from offboard.control.model import Vec3
+from offboard.link.frames import quat_from_euler
+from offboard.link.mavlink import MAVLinkMessage, mavlink
+from offboard.service.modes import OutputSetup
+from offboard.service.output import ATTITUDE_IGNORE, RATES_IGNORE
+from offboard.service.reference import Reference
+from offboard.service.timing import SampleClock
+from offboard.service.vertical import VerticalLoop
+
+__all__ = ["Envelope", "FlightLoop", "FlightStats"]
+
+log = logging.getLogger(__name__)
+
+GIMBAL_LIMIT_RAD = math.radians(85.0)  # |pitch| beyond this: eq. (1) is ill-conditioned, refuse the sample
+Trip = Callable[[str], None]
+Send = Callable[[MAVLinkMessage], None]
+Recorder = Callable[[float, AttitudeMeasurement, Vec3, ControlOutput | None], None]
+
+
+@dataclass(frozen=True, slots=True)
+class Envelope:
+    """Where the service flies; outside it, it hands the vehicle back."""
+
+    max_tilt_rad: float = math.radians(45.0)
+    max_rate_rad_s: float = math.radians(250.0)
+    divergence_error_rad: float = math.radians(30.0)  # |reference − angle| on a flown axis
+
+
+@dataclass(slots=True)
+class FlightStats:
+    samples: int = 0
+    answered: int = 0
+    controlled: int = 0
+    standby: int = 0
+    early: int = 0
+    invalid: int = 0
+    ignored: int = 0
+    gaps: int = 0
+    reboots: int = 0
+    errors: int = 0
+    last_latency_s: float = 0.0
+    max_latency_s: float = 0.0
+    kinds: dict[str, int] = field(default_factory=dict)
+
+
+def _finite(*xs: float) -> bool:
+    return all(math.isfinite(x) for x in xs)
+
+
+class FlightLoop:
+    def __init__(
+        self,
+        setup: OutputSetup,
+        controller: AttitudeController,
+        vertical: VerticalLoop,
+        reference: Reference,
+        *,
+        send: Send,
+        target: Callable[[], tuple[int, int]],
+        axes: tuple[bool, bool, bool] = (True, True, True),
+        envelope: Envelope | None = None,
+        standby: bool = True,
+        on_trip: Trip | None = None,
+        recorder: Recorder | None = None,
+    ) -> None:
+        self.setup = setup
+        self.controller = controller
+        self.vertical = vertical
+        self.reference = reference
+        self.axes = axes
+        self.envelope = envelope or Envelope()
+        self.standby_enabled = standby
+        self._send = send
+        self._target = target
+        self._on_trip = on_trip
+        self._recorder = recorder
+        self.clock = SampleClock(controller.ts_s)
+        self.stats = FlightStats()
+        self.in_control = False
+        self.tripped: str | None = None
+        self._engage_ms: int | None = None
+        self._heading = 0.0
+        self._hold_att: Vec3 = (0.0, 0.0, 0.0)
+        self._last_u: Vec3 | None = None
+        self._last_msg: MAVLinkMessage | None = None
+        self._last_thrust = vertical.hover_thrust
+        self._needs_reset = True
+        self._climb_to_m: float | None = None
+        self.last_euler: Vec3 | None = None
+        self.last_sample_monotonic = -math.inf
+
+    # -- supervisor's side ------------------------------------------------------------------
+    def take_control(self, climb_to_m: float | None = None) -> None:
+        """Engage bumplessly at the next sample (integrator preloaded, NDO reset, heading held); hold the
+        altitude of that sample, or climb to ``climb_to_m`` (m up, LOCAL_POSITION_NED's origin)."""
+        self._climb_to_m = climb_to_m
+        self.in_control = True
+        self.tripped = None
+        self._needs_reset = True
+        self._engage_ms = None
+
+    def release(self) -> None:
+        """Stop flying the law (the vehicle left the mode, or we hand it back); state is reset."""
+        self.in_control = False
+        self._needs_reset = True
+        self._last_u = None
+        self.controller.reset()
+
+    def replace_controller(self, setup: OutputSetup, controller: AttitudeController) -> None:
+        """A new design (the rate flown changed); only while not in control."""
+        if self.in_control:
+            raise RuntimeError("the design cannot change while in control")
+        self.setup = setup
+        self.controller = controller
+        self.clock.period_s = controller.ts_s
+        self._needs_reset = True
+
+    @property
+    def design(self) -> ControllerDesign:
+        return self.controller.design
+
+    # -- the per-sample path ----------------------------------------------------------------
+    def on_attitude(self, msg: MAVLinkMessage) -> None:
+        t0 = time.perf_counter()
+        try:
+            self._sample(msg)
+        except Exception:  # never crash in flight: count it, tell the supervisor, keep answering
+            self.stats.errors += 1
+            log.exception("flight loop: sample failed")
+            self._trip("an exception in the control loop")
+        dt = time.perf_counter() - t0
+        self.stats.last_latency_s = dt
+        self.stats.max_latency_s = max(self.stats.max_latency_s, dt)
+
+    def _sample(self, msg: MAVLinkMessage) -> None:
+        st = self.stats
+        st.samples += 1
+        t_ms = int(msg.time_boot_ms)
+        kind = self.clock.classify(t_ms)
+        st.kinds[kind] = st.kinds.get(kind, 0) + 1
+        if kind in ("duplicate", "late"):
+            st.ignored += 1
+            return
+        self.last_sample_monotonic = time.monotonic()
+        if kind == "reboot":
+            st.reboots += 1
+            self._needs_reset = True
+            self._engage_ms = None
+        euler = (float(msg.roll), float(msg.pitch), float(msg.yaw))
+        body = (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))
+        now_s = t_ms / 1000.0
+        valid = _finite(*euler, *body) and abs(euler[1]) < GIMBAL_LIMIT_RAD
+        if valid:
+            self.last_euler = euler
+        if not self.in_control or self.tripped is not None:
+            if valid and self.standby_enabled:
+                self._send_standby(euler, now_s, t_ms)
+            return
+        if not valid:
+            st.invalid += 1
+            self._needs_reset = True
+            self._send_hold(t_ms)
+            return
+        env = self.envelope
+        tilt = math.acos(max(-1.0, min(1.0, math.cos(euler[0]) * math.cos(euler[1]))))
+        if tilt > env.max_tilt_rad or max(abs(x) for x in body) > env.max_rate_rad_s:
+            self._trip(
+                f"left the envelope (tilt {math.degrees(tilt):.1f}° > {math.degrees(env.max_tilt_rad):.0f}°"
+                if tilt > env.max_tilt_rad
+                else f"left the envelope (body rate > {math.degrees(env.max_rate_rad_s):.0f}°/s"
+            )
+            self._send_standby(euler, now_s, t_ms)
+            return
+        meas = AttitudeMeasurement(euler, euler_rates_from_body_rates(euler, body))
+        if self._needs_reset or self._engage_ms is None:
+            self._engage(meas, t_ms, now_s)
+        elif kind == "early":
+            st.early += 1
+            self._send_u(self._last_u or (0.0, 0.0, 0.0), euler, now_s, t_ms)
+            return
+        elif kind == "gap":
+            st.gaps += 1
+            self.controller.observer.forget()  # the last prediction was for one period, not this gap
+        assert self._engage_ms is not None
+        t_rel = (t_ms - self._engage_ms) / 1000.0
+        ref = self.reference.at(t_rel, self._heading)
+        out = self.controller.step(meas, ref)
+        if not out.valid:
+            st.invalid += 1
+            self._needs_reset = True
+            self._send_hold(t_ms)
+            return
+        u = self._mask_axes(out.u)
+        flown = [abs(out.error_rad[a]) for a in range(3) if self.axes[a]]
+        if flown and max(flown) > env.divergence_error_rad:
+            self._trip(f"diverged (attitude error {math.degrees(max(flown)):.1f}° on a flown axis)")
+        st.controlled += 1
+        self._send_u(u, euler, now_s, t_ms)
+        if self._recorder is not None:
+            self._recorder(t_rel, meas, ref, out)
+
+    # -- helpers ----------------------------------------------------------------------------
+    def _engage(self, meas: AttitudeMeasurement, t_ms: int, now_s: float) -> None:
+        if self._engage_ms is None:  # a new engagement, not a recovery: hold this heading and altitude
+            self._heading = meas.euler_rad[2]
+            self.vertical.hold_here(now_s)
+            if self._climb_to_m is not None:
+                self.vertical.climb_to(self._climb_to_m)
+                self._climb_to_m = None
+            self._engage_ms = t_ms
+        self.controller.reset()
+        self.controller.engage(meas)
+        self._needs_reset = False
+
+    def _mask_axes(self, u: Vec3) -> Vec3:
+        """Axes the law does not fly: rates → 0 rate; attitude → level / held heading; actuator → 0."""
+        if all(self.axes):
+            return u
+        name = self.setup.name
+        hold = (0.0, 0.0, self._heading) if name == "attitude" else (0.0, 0.0, 0.0)
+        return (
+            u[0] if self.axes[0] else hold[0],
+            u[1] if self.axes[1] else hold[1],
+            u[2] if self.axes[2] else hold[2],
+        )
+
+    def _thrust(self, euler: Vec3, now_s: float) -> float:
+        t = self.vertical.thrust(euler, now_s)
+        self._last_thrust = t
+        return t
+
+    def _send_u(self, u: Vec3, euler: Vec3, now_s: float, t_ms: int) -> None:
+        thrust = self._thrust(euler, now_s)
+        msg = self.setup.encoder.message(u, euler, t_ms * 1000, self._target(), thrust)
+        self._last_u = u
+        if self.setup.name == "attitude":
+            self._hold_att = u
+        self._last_msg = msg
+        self._send(msg)
+        self.stats.answered += 1
+
+    def _send_hold(self, t_ms: int) -> None:
+        """An invalid sample: keep the last valid command's meaning."""
+        tgt = self._target()
+        thrust = self._last_thrust
+        if self.setup.name == "rates" or self._last_msg is None:
+            msg = mavlink.MAVLink_set_attitude_target_message(
+                t_ms & 0xFFFFFFFF, tgt[0], tgt[1], ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, thrust
+            )
+        else:
+            msg = self._last_msg
+        self._send(msg)
+        self.stats.answered += 1
+
+    def _send_standby(self, euler: Vec3, now_s: float, t_ms: int) -> None:
+        if not self.in_control:
+            self.vertical.hold_here(now_s)  # so a switch to OFFBOARD holds this altitude
+        thrust = self._thrust(euler, now_s)
+        q = quat_from_euler(0.0, 0.0, euler[2])
+        tgt = self._target()
+        self._send(
+            mavlink.MAVLink_set_attitude_target_message(
+                t_ms & 0xFFFFFFFF, tgt[0], tgt[1], RATES_IGNORE, list(q), 0.0, 0.0, 0.0, thrust
+            )
+        )
+        self.stats.standby += 1
+        self.stats.answered += 1
+
+    def _trip(self, why: str) -> None:
+        if self.tripped is None and self.in_control:
+            self.tripped = why
+            log.warning("hand-back requested: %s", why)
+            if self._on_trip is not None:
+                self._on_trip(why)

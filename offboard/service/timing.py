@@ -1,0 +1,106 @@
+"""Time from the vehicle: each ATTITUDE's ``time_boot_ms`` decides what the sample is.
+
+Real autopilots do not deliver the rate asked for (shared/design/notes.md §2: PX4 SITL gives
+99 Hz for 100 with 8/12 ms gaps on its 4 ms grid, 124 Hz for 200), so the service never
+counts messages to tell time. Per sample, :meth:`SampleClock.classify` says:
+
+* ``"first"``     the first sample (or the first after a reset);
+* ``"step"``      a new sample about one period after the last: step the controller;
+* ``"gap"``       a new sample after one or more missing ones (dt > ``gap_factor`` periods, up to
+                  ``stale_s``): step, but the NDO must not compare this outcome with a one-period
+                  prediction;
+* ``"early"``     a new sample less than half a period after the last (the stream runs faster
+                  than the design): answer it from the last command, without stepping;
+* ``"duplicate"`` the same time_boot_ms again (a doubled or re-sent message): ignore;
+* ``"late"``      older than the last one, by less than a reboot: out of order, ignore;
+* ``"reboot"``    time_boot_ms went back by more than ``reboot_jump_s`` (the autopilot rebooted)
+                  or forward after a silence longer than ``stale_s``: reset, start over.
+
+The measured rate (:attr:`rate_hz`) is the mean over a sliding window of time_boot_ms, not the
+median gap: with PX4's 8/12 ms alternation the median is 12 ms while the rate is 100 Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from typing import Literal
+
+__all__ = ["SampleClock", "SampleKind"]
+
+SampleKind = Literal["first", "step", "gap", "early", "duplicate", "late", "reboot"]
+
+
+class SampleClock:
+    def __init__(
+        self,
+        period_s: float,
+        *,
+        gap_factor: float = 1.6,
+        stale_s: float = 0.5,
+        reboot_jump_s: float = 1.0,
+        window: int = 200,
+    ) -> None:
+        if not (math.isfinite(period_s) and period_s > 0):
+            raise ValueError(f"period must be a finite number > 0 s, got {period_s!r}")
+        self.period_s = period_s
+        self.gap_factor = gap_factor
+        self.stale_s = stale_s
+        self.reboot_jump_s = reboot_jump_s
+        self._times_ms: deque[int] = deque(maxlen=window)
+        self.last_ms: int | None = None
+        self.dt_s: float = 0.0
+        self.counts: dict[SampleKind, int] = dict.fromkeys(
+            ("first", "step", "gap", "early", "duplicate", "late", "reboot"), 0
+        )
+
+    def reset(self) -> None:
+        """Forget the last sample (the next one is ``first``); the rate window is kept."""
+        self.last_ms = None
+        self.dt_s = 0.0
+
+    def classify(self, time_boot_ms: int) -> SampleKind:
+        """What the sample stamped ``time_boot_ms`` is; updates the clock for every new sample."""
+        kind = self._kind(time_boot_ms)
+        self.counts[kind] += 1
+        if kind == "reboot":
+            self._times_ms.clear()
+        if kind in ("first", "step", "gap", "reboot", "early"):
+            self._times_ms.append(time_boot_ms)  # the rate is that of the stream, early samples included
+        if kind in ("first", "step", "gap", "reboot"):
+            self.last_ms = time_boot_ms
+        return kind
+
+    def _kind(self, t_ms: int) -> SampleKind:
+        last = self.last_ms
+        if last is None:
+            self.dt_s = 0.0
+            return "first"
+        dt = (t_ms - last) / 1000.0
+        if dt == 0:
+            return "duplicate"
+        if dt < 0:
+            if -dt > self.reboot_jump_s:
+                self.dt_s = 0.0
+                return "reboot"
+            return "late"
+        if dt > self.stale_s:
+            self.dt_s = 0.0
+            return "reboot"  # a silence longer than stale: nothing of the old state is valid
+        if dt < 0.5 * self.period_s:
+            return "early"
+        self.dt_s = dt
+        return "gap" if dt > self.gap_factor * self.period_s else "step"
+
+    @property
+    def rate_hz(self) -> float | None:
+        """Mean sample rate over the window (from time_boot_ms), or None before two samples."""
+        t = self._times_ms
+        if len(t) < 2 or t[-1] <= t[0]:
+            return None
+        return 1000.0 * (len(t) - 1) / (t[-1] - t[0])
+
+    @property
+    def window_s(self) -> float:
+        t = self._times_ms
+        return (t[-1] - t[0]) / 1000.0 if len(t) >= 2 else 0.0

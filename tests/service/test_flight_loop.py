@@ -1,0 +1,189 @@
+"""The per-sample path of `offboard run`, fed real ATTITUDE messages: time from time_boot_ms, bad samples.
+
+Every answer is decoded back from MAVLink bytes and must be finite and inside its limits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from offboard.control.controller import AttitudeController
+from offboard.control.params import load_param_set
+from offboard.link.mavlink import Codec, Parser, mavlink
+from offboard.service.flight import FlightLoop
+from offboard.service.modes import output_setup
+from offboard.service.reference import Reference
+from offboard.service.timing import SampleClock
+from offboard.service.vertical import VerticalLoop
+
+M = mavlink
+TS = 0.01
+
+
+def make_loop(output: str = "rates", axes: tuple[bool, bool, bool] = (True, True, True)) -> tuple[FlightLoop, list]:
+    pset = load_param_set(output)
+    setup = output_setup(output, pset.inner_loop, TS, hover_thrust=0.5)
+    ctl = AttitudeController(pset.design_at(TS), setup.model, u_limit=setup.u_limit)
+    sent: list = []
+    codec, parser = Codec(1, 191), Parser()
+
+    def send(msg: object) -> None:  # through real bytes, as the link would
+        sent.extend(parser.feed(codec.encode(msg), datagram=True))
+
+    loop = FlightLoop(
+        setup, ctl, VerticalLoop(0.5), Reference(), send=send, target=lambda: (1, 1), axes=axes, standby=True
+    )
+    return loop, sent
+
+
+def attitude(t_ms: int, roll: float = 0.0, pitch: float = 0.0, yaw: float = 0.3, rates: float = 0.0) -> object:
+    return M.MAVLink_attitude_message(t_ms, roll, pitch, yaw, rates, rates, rates)
+
+
+def check_finite_and_limited(msg: object, rate_limit: float = 2.0) -> None:
+    assert msg.get_type() == "SET_ATTITUDE_TARGET"  # type: ignore[attr-defined]
+    vals = [*msg.q, msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate, msg.thrust]  # type: ignore[attr-defined]
+    assert all(math.isfinite(v) for v in vals)
+    assert 0.0 <= msg.thrust <= 1.0  # type: ignore[attr-defined]
+    assert max(abs(msg.body_roll_rate), abs(msg.body_pitch_rate), abs(msg.body_yaw_rate)) <= rate_limit + 1e-6  # type: ignore[attr-defined]
+
+
+def test_standby_is_level_at_the_current_heading_and_control_answers_every_new_sample() -> None:
+    loop, sent = make_loop()
+    loop.on_attitude(attitude(1000, roll=0.1, yaw=1.2))
+    assert len(sent) == 1 and sent[0].type_mask == 7  # quaternion + thrust
+    w, x, y, z = sent[0].q
+    assert (x, y) == pytest.approx((0.0, 0.0), abs=1e-7)
+    assert 2 * math.atan2(z, w) == pytest.approx(1.2, abs=1e-6)  # not a swing to north
+    loop.take_control()
+    for k in range(1, 11):
+        loop.on_attitude(attitude(1000 + 10 * k, roll=0.1, yaw=1.2))
+    assert len(sent) == 11 and all(m.type_mask == 128 for m in sent[1:])
+    assert loop.stats.controlled == 10
+    assert sent[-1].body_roll_rate < 0  # rolls back toward level
+
+
+def test_duplicates_and_late_samples_are_not_answered_early_ones_are_without_stepping() -> None:
+    loop, sent = make_loop()
+    loop.take_control()
+    loop.on_attitude(attitude(1000, roll=0.1))
+    loop.on_attitude(attitude(1000, roll=0.1))  # doubled
+    loop.on_attitude(attitude(990, roll=0.1))  # out of order
+    assert len(sent) == 1 and loop.stats.ignored == 2
+    integ_before = loop.controller.precontroller.integrator
+    loop.on_attitude(attitude(1003, roll=0.1))  # faster than the design: answered, controller not stepped
+    assert len(sent) == 2 and loop.stats.early == 1
+    assert sent[1].body_roll_rate == pytest.approx(sent[0].body_roll_rate, abs=1e-6)
+    assert loop.controller.precontroller.integrator == integ_before
+    loop.on_attitude(attitude(1010, roll=0.1))
+    assert len(sent) == 3 and loop.stats.controlled == 2
+
+
+def test_a_gap_does_not_feed_the_observer_a_one_period_prediction() -> None:
+    loop, _ = make_loop()
+    loop.take_control()
+    for k in range(20):
+        loop.on_attitude(attitude(1000 + 10 * k, roll=0.05 + 0.001 * k))
+    before = loop.controller.observer.estimate
+    assert any(d != 0.0 for d in before)  # the observer is working on these samples
+    loop.on_attitude(attitude(1000 + 10 * 19 + 40, roll=0.07))  # three samples missing
+    assert loop.stats.gaps == 1
+    assert loop.controller.observer.estimate == before  # not updated from a one-period prediction
+    loop.on_attitude(attitude(1000 + 10 * 19 + 50, roll=0.07))
+    assert loop.controller.observer.estimate != before  # and back to work on the next period
+
+
+def test_nan_and_gimbal_lock_hold_the_last_meaning_and_reset_on_recovery() -> None:
+    loop, sent = make_loop("attitude")
+    loop.take_control()
+    for k in range(5):
+        loop.on_attitude(attitude(1000 + 10 * k, roll=0.2, yaw=0.5))
+    last_valid = sent[-1]
+    loop.on_attitude(attitude(1050, roll=math.nan))
+    loop.on_attitude(attitude(1060, pitch=math.radians(89.0)))
+    assert loop.stats.invalid == 2
+    for m in sent[-2:]:  # attitude mode: the last valid attitude, not level and north
+        assert tuple(m.q) == pytest.approx(tuple(last_valid.q))
+        assert all(math.isfinite(v) for v in m.q)
+    loop.on_attitude(attitude(1070, roll=0.2, yaw=0.5))
+    assert loop.stats.controlled == 6  # flying again, from a reset controller
+
+
+def test_rates_mode_invalid_sample_holds_attitude_with_zero_rates() -> None:
+    loop, sent = make_loop("rates")
+    loop.take_control()
+    loop.on_attitude(attitude(1000, roll=0.2))
+    loop.on_attitude(attitude(1010, roll=math.inf))
+    assert sent[-1].type_mask == 128
+    assert (sent[-1].body_roll_rate, sent[-1].body_pitch_rate, sent[-1].body_yaw_rate) == (0.0, 0.0, 0.0)
+
+
+def test_reboot_restarts_the_clock_and_the_controller() -> None:
+    loop, _ = make_loop()
+    loop.take_control()
+    for k in range(5):
+        loop.on_attitude(attitude(50_000 + 10 * k, roll=0.1))
+    loop.on_attitude(attitude(200, roll=0.1))  # time_boot_ms went back: the autopilot rebooted
+    assert loop.stats.reboots == 1
+    loop.on_attitude(attitude(210, roll=0.1))
+    assert loop.stats.controlled == 7
+
+
+def test_axes_not_flown_hold_zero_rate() -> None:
+    loop, sent = make_loop("rates", axes=(True, False, False))
+    loop.take_control()
+    for k in range(5):
+        loop.on_attitude(attitude(1000 + 10 * k, roll=0.2, pitch=0.2, yaw=0.3))
+    m = sent[-1]
+    assert m.body_roll_rate < 0
+    assert abs(m.body_pitch_rate) < 0.05 and abs(m.body_yaw_rate) < 0.05  # only eq. (1)'s coupling of roll
+
+
+def test_envelope_trips_once_and_answers_with_level() -> None:
+    trips: list[str] = []
+    loop, sent = make_loop()
+    loop._on_trip = trips.append  # the supervisor's hook
+    loop.take_control()
+    loop.on_attitude(attitude(1000, roll=0.1))
+    loop.on_attitude(attitude(1010, roll=math.radians(60)))
+    loop.on_attitude(attitude(1020, roll=math.radians(61)))
+    assert len(trips) == 1 and "envelope" in trips[0]
+    assert sent[-1].type_mask == 7
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(min_value=-50, max_value=200),
+            st.floats(allow_nan=True, allow_infinity=True, width=32),
+            st.floats(min_value=-1.5, max_value=1.5, width=32),
+            st.floats(allow_nan=True, allow_infinity=True, width=32),
+        ),
+        min_size=1,
+        max_size=40,
+    )
+)
+def test_whatever_arrives_what_leaves_is_finite_and_limited(samples: list[tuple[int, float, float, float]]) -> None:
+    loop, sent = make_loop()
+    loop.take_control()
+    t = 10_000
+    for dt, roll, pitch, rate in samples:
+        t = max(0, t + dt)
+        loop.on_attitude(attitude(t, roll=roll, pitch=pitch, rates=rate))
+    for m in sent:
+        check_finite_and_limited(m)
+    assert loop.stats.errors == 0
+
+
+def test_sample_clock_rate_is_the_stream_mean_not_the_median_gap() -> None:
+    clock = SampleClock(0.01)
+    t = 0
+    for k in range(101):  # PX4's 8/12 ms alternation at "100 Hz"
+        clock.classify(t)
+        t += 8 if k % 2 else 12
+    assert clock.rate_hz == pytest.approx(100.0, rel=1e-3)

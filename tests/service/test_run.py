@@ -1,0 +1,145 @@
+"""`offboard run` against sim-bridge in real time, watched and piloted by an independent pymavlink GCS.
+
+Engage and attach on both flavours, take-off, reference steps, hand-back on SIGINT/SIGTERM (also with
+SIGINT inherited ignored), kill -9 (the autopilot's failsafe takes over), the configuration check,
+a stale stream.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from pymavlink import mavutil
+
+from tests.service.conftest import Service, Vehicle, write
+
+M = mavutil.mavlink
+
+
+def test_px4_engage_take_off_fly_steps_and_hand_back_on_sigint(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
+) -> None:
+    v = vehicle("--flavour", "px4")
+    steps = write(tmp_path / "steps.csv", "t_s,roll_deg,pitch_deg,yaw_deg\n0,0,0,0\n5,10,0,0\n9,0,-10,0\n")
+    s = service(
+        "--connect", v.url, "--engage", "--arm", "--takeoff", "3", "--configure", "--ref-file", str(steps),
+        ignore_sigint=True,  # as a script's background job: the service installs its own handler
+    )
+    s.wait_for(r"configured COM_OBL_RC_ACT: 0 -> 5")
+    s.wait_for(r"in control: rates output at 100\.\d Hz", 20)
+    v.drain()  # from here on, the GCS reads the present (the engage time to within a sample or two)
+    msgs = v.attitudes(12.5)
+    att = [m for m in msgs if m.get_type() == "ATTITUDE"]
+    pos = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
+    comp = [m for m in msgs if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 191]
+    assert comp and comp[0].type == M.MAV_TYPE_ONBOARD_CONTROLLER and comp[0].get_srcSystem() == 1
+    assert att and pos
+    t_engage = att[0].time_boot_ms
+
+    def window(a: float, b: float) -> list[float]:
+        return [m for m in att if a <= (m.time_boot_ms - t_engage) / 1000.0 <= b]
+
+    alt_at_4s = [-p.z for p in pos if 3.8 <= (p.time_boot_ms - t_engage) / 1000.0 <= 4.2]
+    assert alt_at_4s and min(alt_at_4s) > 2.5  # climbed to 3 m in OFFBOARD on the vertical loop
+    roll_held = [math.degrees(m.roll) for m in window(7.0, 9.0)]  # 2-4 s after the 10° roll step
+    pitch_held = [math.degrees(m.pitch) for m in window(11.0, 12.3)]  # after the -10° pitch step
+    assert roll_held and min(roll_held) > 9.0 and max(roll_held) < 11.0, roll_held
+    assert pitch_held and min(pitch_held) > -11.0 and max(pitch_held) < -9.0, pitch_held
+    assert v.mode() == "OFFBOARD"
+    code, took = s.stop(signal.SIGINT)
+    assert code == 0, s.output
+    assert took < 5.0
+    assert "handed back: the vehicle is in LOITER, armed" in s.output
+    hb = v.wait_mode("LOITER")
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED  # never disarmed in the air
+    assert v.altitude_m() > 1.5
+
+
+def test_px4_attach_takes_over_on_the_pilots_switch_and_releases_when_it_leaves(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    v = vehicle("--flavour", "px4")
+    s = service("--connect", v.url, "--configure")
+    s.wait_for(r"ATTITUDE at")
+    # the pilot: arm, then OFFBOARD — accepted because the service already streams standby setpoints
+    assert v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    assert v.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == M.MAV_RESULT_ACCEPTED
+    s.wait_for(r"in control", 5)
+    assert v.command(M.MAV_CMD_DO_SET_MODE, 1, 3, 0) == M.MAV_RESULT_ACCEPTED  # POSCTL
+    s.wait_for(r"released: the vehicle is in POSCTL", 5)
+    assert v.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == M.MAV_RESULT_ACCEPTED
+    deadline = time.monotonic() + 5
+    while s.output.count("in control:") < 2 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert s.output.count("in control:") == 2, s.output
+    tilt = [math.degrees(math.hypot(m.roll, m.pitch)) for m in v.attitudes(2.0) if m.get_type() == "ATTITUDE"]
+    assert tilt and max(tilt) < 2.0
+    code, took = s.stop(signal.SIGTERM)
+    assert code == 0 and took < 5.0, s.output
+    v.wait_mode("LOITER")
+
+
+def test_px4_unsafe_failsafe_configuration_is_refused_naming_the_parameters(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    v = vehicle("--flavour", "px4")
+    s = service("--connect", v.url, "--engage", "--arm")
+    assert s.wait(30) == 6, s.output
+    assert "COM_OBL_RC_ACT = 0" in s.output and "COM_RCL_EXCEPT = 0" in s.output and "--configure" in s.output
+    assert "Traceback" not in s.output
+    assert v.mode() == "POSCTL"  # nothing was touched
+
+
+def test_kill_9_leaves_the_vehicle_to_px4s_failsafe_and_no_setpoint_follows(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    v = vehicle("--flavour", "px4")
+    s = service("--connect", v.url, "--engage", "--arm", "--configure")
+    s.wait_for(r"in control", 20)
+    time.sleep(1.0)
+    t_kill = time.monotonic()
+    s.proc.send_signal(signal.SIGKILL)
+    st = v.recv("STATUSTEXT", 4.0, lambda m: "Failsafe activated" in m.text)
+    assert st is not None, "PX4's offboard-loss failsafe did not fire: a setpoint is still arriving"
+    assert 0.9 <= time.monotonic() - t_kill <= 2.0  # COM_OF_LOSS_T = 1 s after the last setpoint
+    hb = v.wait_mode("LOITER")
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def test_ardupilot_engage_guided_take_off_then_guided_nogps_and_brake_on_sigint(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    v = vehicle("--flavour", "ardupilot")
+    s = service("--connect", v.url, "--engage", "--arm", "--takeoff", "3")
+    s.wait_for(r"the thrust field is climb rate")  # GUID_OPTIONS = 0: flown, not refused
+    s.wait_for(r"taking off to 3 m in GUIDED", 20)
+    s.wait_for(r"in control", 20)
+    v.wait_mode("GUIDED_NOGPS")
+    assert v.altitude_m() > 2.4
+    tilt = [math.degrees(math.hypot(m.roll, m.pitch)) for m in v.attitudes(3.0) if m.get_type() == "ATTITUDE"]
+    assert tilt and max(tilt) < 2.0
+    alt = v.altitude_m()
+    assert 2.3 < alt < 3.7, alt  # held by the climb-rate convention
+    code, took = s.stop(signal.SIGINT)
+    assert code == 0 and took < 5.0, s.output
+    assert "handed back: the vehicle is in BRAKE, armed" in s.output
+    v.wait_mode("BRAKE")
+
+
+def test_a_stale_attitude_stream_hands_back(vehicle: Callable[..., Vehicle], service: Callable[..., Service]) -> None:
+    v = vehicle("--flavour", "px4")
+    s = service("--connect", v.url, "--engage", "--arm", "--configure")
+    s.wait_for(r"in control", 20)
+    v.bridge.proc.send_signal(signal.SIGSTOP)  # the autopilot freezes (as PX4 SIH's lockstep can)
+    try:
+        s.wait_for(r"handing back: ATTITUDE stream stale", 3)
+    finally:
+        v.bridge.proc.send_signal(signal.SIGCONT)
+    v.wait_mode("LOITER", 8)
+    s.wait_for(r"handed back: the vehicle is in LOITER", 8)
+    code, _ = s.stop(signal.SIGINT)
+    assert code == 0, s.output
