@@ -6,6 +6,8 @@
 * ``udpin:HOST:PORT`` (or ``udp:``) — listen on HOST:PORT and answer the senders.
 * ``tcpin:HOST:PORT`` — TCP server; every accepted connection is a peer of the link.
 * ``tcp:HOST:PORT`` — TCP client.
+* ``DEVICE[,BAUD]`` (``/dev/ttyACM0,921600``, as pymavlink writes it) or ``serial:DEVICE:BAUD`` — a
+  serial port (pyserial), read without blocking from the event loop; default 57600 baud.
 
 A :class:`Link` turns bytes into messages with one parser per peer, and messages into bytes
 with the link's own sequence number. It never raises on bad input; it counts it.
@@ -19,7 +21,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 from offboard.errors import UsageError
 from offboard.link.mavlink import Codec, MAVLinkMessage, Parser
@@ -28,7 +30,7 @@ __all__ = ["Link", "LinkUrl", "parse_url"]
 
 log = logging.getLogger(__name__)
 
-Scheme = Literal["udpout", "udpin", "tcpin", "tcp"]
+Scheme = Literal["udpout", "udpin", "tcpin", "tcp", "serial"]
 Peer = tuple[str, int]
 MAX_UDP_PEERS = 16
 
@@ -40,13 +42,37 @@ class LinkUrl:
     port: int
 
     def __str__(self) -> str:
+        if self.scheme == "serial":
+            return f"{self.host},{self.port}"
         return f"{self.scheme}:{self.host}:{self.port}"
 
 
+DEFAULT_BAUD = 57600
+
+
+def _parse_serial(url: str) -> LinkUrl:
+    text = url.strip()
+    if text.startswith("serial:"):
+        device, _, baud_s = text[len("serial:"):].rpartition(":")
+        if not device:
+            device, baud_s = baud_s, ""
+    else:
+        device, _, baud_s = text.partition(",")
+    try:
+        baud = int(baud_s) if baud_s else DEFAULT_BAUD
+    except ValueError:
+        raise UsageError(f"connection {url!r}: baud rate {baud_s!r} is not a number") from None
+    if not device or baud <= 0:
+        raise UsageError(f"connection {url!r}: expected DEVICE[,BAUD], e.g. /dev/ttyACM0,921600")
+    return LinkUrl("serial", device, baud)
+
+
 def parse_url(url: str) -> LinkUrl:
-    """Parse ``scheme:host:port``; raise UsageError (a ValueError) with the accepted forms on anything else."""
+    """Parse ``scheme:host:port`` or a serial ``DEVICE[,BAUD]``; raise UsageError (a ValueError) otherwise."""
+    if url.strip().startswith(("/", "serial:", "COM")):
+        return _parse_serial(url)
     parts = url.strip().split(":")
-    forms = "udpout:HOST:PORT, udpin:HOST:PORT, udp:HOST:PORT, tcpin:HOST:PORT, tcp:HOST:PORT"
+    forms = "udpout:HOST:PORT, udpin:HOST:PORT, udp:HOST:PORT, tcpin:HOST:PORT, tcp:HOST:PORT, DEVICE,BAUD"
     if len(parts) != 3:
         raise UsageError(f"connection {url!r}: expected one of {forms}")
     scheme, host, port_s = parts
@@ -81,6 +107,7 @@ class Link:
         self._tcp_server: asyncio.Server | None = None
         self._tcp_writers: dict[object, asyncio.StreamWriter] = {}
         self._tasks: set[asyncio.Task[None]] = set()
+        self._serial: Any = None
         self.bytes_sent = 0
         self.send_errors = 0
 
@@ -107,12 +134,39 @@ class Link:
                 self._udp_peers[(u.host, u.port)] = float("inf")  # the fixed target never expires
         elif u.scheme == "tcpin":
             self._tcp_server = await asyncio.start_server(self._serve_tcp, u.host, u.port)
+        elif u.scheme == "serial":
+            self._open_serial(loop)
         else:
             task = asyncio.create_task(self._tcp_client())
             self._tasks.add(task)
             task.add_done_callback(self._tasks.discard)
 
+    def _open_serial(self, loop: asyncio.AbstractEventLoop) -> None:
+        import serial  # pyserial: only for serial links
+
+        try:
+            port = serial.serial_for_url(self.url.host, baudrate=self.url.port, timeout=0, write_timeout=0)
+        except (serial.SerialException, ValueError) as exc:
+            raise UsageError(f"serial port {self.url.host}: {exc}") from None
+        self._serial = port
+        loop.add_reader(port.fileno(), self._serial_readable)
+
+    def _serial_readable(self) -> None:
+        try:
+            data = self._serial.read(max(1, self._serial.in_waiting))
+        except Exception as exc:  # unplugged: keep the service up, count it
+            log.warning("%s: serial read failed: %s", self, exc)
+            self.send_errors += 1
+            return
+        if data:
+            self._feed("serial", bytes(data))
+
     async def close(self) -> None:
+        if self._serial is not None:
+            with contextlib.suppress(Exception):
+                asyncio.get_running_loop().remove_reader(self._serial.fileno())
+            with contextlib.suppress(Exception):
+                self._serial.close()
         for t in list(self._tasks):
             t.cancel()
         for t in list(self._tasks):
@@ -141,6 +195,12 @@ class Link:
         self.send_bytes(self.codec.encode(msg))
 
     def send_bytes(self, data: bytes) -> None:
+        if self._serial is not None:
+            try:
+                self._serial.write(data)
+                self.bytes_sent += len(data)
+            except Exception:  # a full output buffer or an unplugged port: drop, never block the loop
+                self.send_errors += 1
         if self._udp is not None:
             for peer in list(self._udp_peers):
                 try:

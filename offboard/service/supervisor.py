@@ -300,7 +300,11 @@ class Supervisor:
         if abs(rate * loop.controller.ts_s - 1.0) > RATE_TOLERANCE:
             setup, ctl = self._build_setup(1.0 / rate, loop.vertical.hover_thrust)
             loop.replace_controller(setup, ctl)
-            log.info("design carried to the rate flown: T = %.2f ms", 1000.0 / rate)
+        ts, stated = loop.controller.ts_s, self.pset.design_spec.ts_s
+        if abs(ts / stated - 1.0) > 1e-9:
+            log.info("design carried to the rate flown: T = %.2f ms (stated at %.2f ms)", 1000.0 * ts, 1000.0 * stated)
+        else:
+            log.info("design flown at its own T = %.2f ms", 1000.0 * ts)
 
     # -- 4. engage --------------------------------------------------------------------------
     async def _set_mode(self, name: str, timeout_s: float | None = None) -> None:
@@ -472,8 +476,8 @@ class Supervisor:
         st = loop.stats
         rate = loop.clock.rate_hz
         log.info(
-            "%s; %s; ATTITUDE %.1f Hz; %d samples (%d in control, %d standby, %d invalid, %d gaps); "
-            "step ≤ %.2f ms",
+            "%s; %s; ATTITUDE %.1f Hz; %d samples (%d in control, %d standby, %d invalid, %d gaps, "
+            "%d early, %d late or doubled); step ≤ %.2f ms",
             "in control" if loop.in_control else "standby",
             self.session.mode,
             rate or 0.0,
@@ -482,6 +486,8 @@ class Supervisor:
             st.standby,
             st.invalid,
             st.gaps,
+            st.early,
+            st.ignored,
             st.max_latency_s * 1000.0,
         )
 

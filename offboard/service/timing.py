@@ -39,7 +39,7 @@ class SampleClock:
         gap_factor: float = 1.6,
         stale_s: float = 0.5,
         reboot_jump_s: float = 1.0,
-        window: int = 200,
+        window: int = 1024,  # ≥ 1 s of samples up to 1 kHz
     ) -> None:
         if not (math.isfinite(period_s) and period_s > 0):
             raise ValueError(f"period must be a finite number > 0 s, got {period_s!r}")

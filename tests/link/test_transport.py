@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import os
 import socket
 
 import pytest
@@ -14,7 +15,7 @@ from offboard.link.transport import Link, parse_url
 def test_parse_url_forms_and_errors() -> None:
     assert str(parse_url("udp:127.0.0.1:14550")) == "udpin:127.0.0.1:14550"
     assert parse_url("tcpin:0.0.0.0:5760").port == 5760
-    for bad, why in [("udpout:127.0.0.1", "expected one of"), ("serial:/dev/x:1", "unknown scheme"),
+    for bad, why in [("udpout:127.0.0.1", "expected one of"), ("ftp:/dev/x:1", "unknown scheme"),
                      ("udpin:h:port", "not a number"), ("udpin:h:70000", "out of range"), ("tcp::5760", "empty")]:
         with pytest.raises(ValueError, match=why):
             parse_url(bad)
@@ -85,3 +86,38 @@ async def test_tcpin_serves_several_clients_and_survives_a_disconnect() -> None:
         del r1
     finally:
         await link.close()
+
+
+def test_serial_urls_as_pymavlink_writes_them() -> None:
+    u = parse_url("/dev/ttyACM0,921600")
+    assert (u.scheme, u.host, u.port) == ("serial", "/dev/ttyACM0", 921600)
+    assert parse_url("/dev/ttyUSB1").port == 57600
+    assert parse_url("serial:/dev/ttyS0:115200").port == 115200
+    with pytest.raises(ValueError, match="baud rate"):
+        parse_url("/dev/ttyACM0,fast")
+
+
+async def test_a_serial_link_speaks_mavlink_over_a_pty() -> None:
+    master, slave = os.openpty()
+    got: list[MAVLinkMessage] = []
+    link = Link(parse_url(f"{os.ttyname(slave)},921600"), Codec(1, 191), lambda _l, m: got.append(m))
+    await link.open()
+    try:
+        peer = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+        frame = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3).pack(peer)
+        os.write(master, frame[:7])  # a serial port delivers frames in pieces
+        await asyncio.sleep(0.05)
+        os.write(master, frame[7:])
+        for _ in range(100):
+            if got:
+                break
+            await asyncio.sleep(0.01)
+        assert [m.get_type() for m in got] == ["HEARTBEAT"] and got[0].autopilot == 12
+        link.send(_heartbeat())
+        await asyncio.sleep(0.05)
+        out = Parser().feed(os.read(master, 4096))
+        assert [(m.get_type(), m.get_srcComponent()) for m in out] == [("HEARTBEAT", 191)]
+    finally:
+        await link.close()
+        os.close(master)
+        os.close(slave)

@@ -13,9 +13,10 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from pymavlink import mavutil
 
-from tests.service.conftest import Service, Vehicle, write
+from tests.service.conftest import JitterRelay, Service, Vehicle, write
 
 M = mavutil.mavlink
 
@@ -141,5 +142,49 @@ def test_a_stale_attitude_stream_hands_back(vehicle: Callable[..., Vehicle], ser
         v.bridge.proc.send_signal(signal.SIGCONT)
     v.wait_mode("LOITER", 8)
     s.wait_for(r"handed back: the vehicle is in LOITER", 8)
+    code, _ = s.stop(signal.SIGINT)
+    assert code == 0, s.output
+
+
+def _roll_deg(v: Vehicle, seconds: float) -> list[float]:
+    return [math.degrees(m.roll) for m in v.attitudes(seconds) if m.get_type() == "ATTITUDE"]
+
+
+@pytest.mark.parametrize("rate", [50, 100, 200, 250])
+def test_one_design_flies_every_link_rate_measured_from_time_boot_ms(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], rate: int
+) -> None:
+    v = vehicle("--flavour", "px4")
+    s = service("--connect", v.url, "--engage", "--arm", "--configure", "--rate", str(rate), "--ref-deg", "6", "0", "0")
+    got = float(s.wait_for(r"ATTITUDE at ([\d.]+) Hz").group(1))
+    assert got == pytest.approx(rate, rel=0.03)
+    if rate != 100:  # the shipped design is stated at 100 Hz
+        t_ms = float(s.wait_for(r"design carried to the rate flown: T = ([\d.]+) ms").group(1))
+        assert t_ms == pytest.approx(1000.0 / got, rel=1e-2)
+    s.wait_for(r"in control", 20)
+    time.sleep(2.5)
+    v.drain()
+    roll = _roll_deg(v, 1.0)
+    assert roll and min(roll) > 5.5 and max(roll) < 6.5, roll
+    code, _ = s.stop(signal.SIGINT)
+    assert code == 0, s.output
+
+
+def test_jitter_drops_duplicates_and_reordering_are_flown_through(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], relay: Callable[..., JitterRelay]
+) -> None:
+    r = relay(loss=0.05, dup=0.05, jitter_s=0.006, loss_up=0.02)
+    v = vehicle("--flavour", "px4", relay=r)
+    s = service("--connect", v.url, "--engage", "--arm", "--configure", "--ref-deg", "6", "0", "0",
+                "--status-interval", "1")
+    s.wait_for(r"in control", 25)
+    time.sleep(3.0)
+    v.drain()
+    roll = _roll_deg(v, 1.5)
+    assert roll and min(roll) > 5.3 and max(roll) < 6.7, roll
+    st = s.wait_for(r"(\d+) gaps, (\d+) early, (\d+) late or doubled", 3)
+    gaps, _, ignored = (int(x) for x in st.groups())
+    assert gaps > 0 and ignored > 0, s.output  # seen, and flown through
+    assert r.counts["dropped"] > 0 and r.counts["duplicated"] > 0
     code, _ = s.stop(signal.SIGINT)
     assert code == 0, s.output

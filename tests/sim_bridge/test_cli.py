@@ -37,7 +37,7 @@ def test_console_script_is_installed() -> None:
     ("args", "message"),
     [
         (["--connect", "udpout:127.0.0.1"], "expected one of"),
-        (["--connect", "serial:/dev/ttyACM0:57600"], "unknown scheme"),
+        (["--connect", "ftp:127.0.0.1:57600"], "unknown scheme"),
         (["--sysid", "0"], "sysid and compid must be in 1..255"),
         (["--params", "/nonexistent/plant.toml"], "error"),
     ],

@@ -83,7 +83,10 @@ def test_ardupilot_heartbeat_modes_and_streams(start_bridge: Callable[..., Bridg
 def test_every_command_is_acknowledged(start_bridge: Callable[..., Bridge], flavour: str) -> None:
     b = start_bridge("--flavour", flavour)
     m = gcs(b.port)
-    assert command(m, M.MAV_CMD_NAV_TAKEOFF) == M.MAV_RESULT_UNSUPPORTED
+    assert command(m, M.MAV_CMD_DO_SET_SERVO) == M.MAV_RESULT_UNSUPPORTED
+    # ArduPilot's GUIDED take-off is emulated (refused here: disarmed, not in GUIDED); PX4's is not
+    want = M.MAV_RESULT_DENIED if flavour == "ardupilot" else M.MAV_RESULT_UNSUPPORTED
+    assert command(m, M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 5.0) == want
     assert command(m, M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION) == M.MAV_RESULT_ACCEPTED
     av = recv(m, "AUTOPILOT_VERSION")
     bytewise = bool(av.capabilities & M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE)

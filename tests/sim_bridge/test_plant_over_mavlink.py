@@ -85,6 +85,7 @@ def test_px4_thrust_is_normalized_thrust(start_bridge: Callable[..., Bridge]) ->
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     _climb(m, 0.5, 20)
     assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == 0
+    _climb(m, 0.6, 1500)  # off the ground (it stops a sinking vehicle), climbing ~3 m/s
     v0 = _climb(m, 0.5, 10)  # MPC_THR_HOVER = 0.5
     v1 = _climb(m, 0.5, 1000)
     assert abs(v1 - v0) < 0.05
