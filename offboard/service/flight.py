@@ -13,6 +13,8 @@ own offboard-loss failsafe takes over. What each sample does is decided by its `
 * **invalid sample** (non-finite, gimbal lock): the last valid command's meaning is held (rates:
   zero body rates, i.e. hold the attitude; attitude and actuator: the last valid setpoint) and the
   controller is reset when valid samples return;
+* **taking off**: until the vehicle is ``LIFT_OFF_M`` above where it started, the controller is
+  re-engaged every sample, so its integrator and observer do not wind up against the ground;
 * **out of the envelope** (tilt or rate) or **diverged**: the supervisor is told (``on_trip``) and
   the sample is answered with the standby setpoint until it hands the vehicle back.
 
@@ -43,6 +45,7 @@ __all__ = ["Envelope", "FlightLoop", "FlightStats"]
 
 log = logging.getLogger(__name__)
 
+LIFT_OFF_M = 0.3  # during a take-off, below this height above the start the controller is held reset
 GIMBAL_LIMIT_RAD = math.radians(85.0)  # |pitch| beyond this: eq. (1) is ill-conditioned, refuse the sample
 Trip = Callable[[str], None]
 Send = Callable[[MAVLinkMessage], None]
@@ -118,6 +121,7 @@ class FlightLoop:
         self._last_thrust = vertical.hover_thrust
         self._needs_reset = True
         self._climb_to_m: float | None = None
+        self._on_ground_below_m: float | None = None
         self.last_euler: Vec3 | None = None
         self.last_sample_monotonic = -math.inf
 
@@ -204,6 +208,11 @@ class FlightLoop:
             self._send_standby(euler, now_s, t_ms)
             return
         meas = AttitudeMeasurement(euler, euler_rates_from_body_rates(euler, body))
+        if self._on_ground_below_m is not None:  # taking off: no integrating against the ground
+            if self.vertical.altitude_m < self._on_ground_below_m:
+                self._needs_reset = True
+            else:
+                self._on_ground_below_m = None
         if self._needs_reset or self._engage_ms is None:
             self._engage(meas, t_ms, now_s)
         elif kind == "early":
@@ -238,6 +247,8 @@ class FlightLoop:
             self.vertical.hold_here(now_s)
             if self._climb_to_m is not None:
                 self.vertical.climb_to(self._climb_to_m)
+                alt = self.vertical.altitude_m
+                self._on_ground_below_m = alt + LIFT_OFF_M if math.isfinite(alt) else None
                 self._climb_to_m = None
             self._engage_ms = t_ms
         self.controller.reset()

@@ -188,3 +188,47 @@ def test_jitter_drops_duplicates_and_reordering_are_flown_through(
     assert r.counts["dropped"] > 0 and r.counts["duplicated"] > 0
     code, _ = s.stop(signal.SIGINT)
     assert code == 0, s.output
+
+
+DISTURBED = """
+name = "disturbed-plant"
+[design]
+ts_s = 0.001
+model_poles_rad_s = [-6.0, -6.0]
+closed_loop_poles_rad_s = [-2.0, -2.0]
+ndo_pole_rad_s = -50.0
+model_numerator = "unity_dc"
+[limits]
+saturation = 24.0
+[scenario]
+initial_euler_deg = [0.0, 0.0, 0.0]
+disturbance = "paper"        # from arming: 0 on [0, 5) s, 10 on [5, 8) s, eq. (30) after
+disturbance_unit = "channel"
+disturbance_scale = 1.0
+"""
+
+
+@pytest.mark.parametrize(
+    ("output", "extra", "bound_deg"),
+    [("rates", [], 0.8), ("attitude", [], 0.8), ("actuator", ["--rate", "250"], 0.8)],
+)
+def test_each_output_mode_flies_the_papers_disturbance_schedule_in_real_time(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path,
+    output: str, extra: list[str], bound_deg: float,
+) -> None:
+    """The bridge applies the paper's schedule (as N on the moment channels) from arming. Measured
+    2026-12-16: peak tilt after 5.5 s 0.22° (rates), 0.23° (attitude), 0.16° (actuator, 250 Hz); the rates
+    design with its observer switched off (NDO pole −0.001 rad/s) peaks at 1.56° on the same flight."""
+    plant = write(tmp_path / "plant.toml", DISTURBED)
+    v = vehicle("--flavour", "px4", "--params", str(plant))
+    s = service("--connect", v.url, "--engage", "--arm", "--configure", "--output", output, *extra)
+    s.wait_for(r"in control", 20)
+    v.drain()
+    msgs = [m for m in v.attitudes(11.0) if m.get_type() == "ATTITUDE"]
+    t0 = msgs[0].time_boot_ms
+    late = [m for m in msgs if (m.time_boot_ms - t0) / 1000.0 >= 5.5]  # the 10 N step and eq. (30)
+    peak = max(max(abs(math.degrees(m.roll)), abs(math.degrees(m.pitch))) for m in late)
+    assert late and peak < bound_deg, (output, peak)
+    assert "handing back" not in s.output
+    code, _ = s.stop(signal.SIGINT)
+    assert code == 0, s.output
