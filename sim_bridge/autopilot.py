@@ -51,6 +51,7 @@ TEMP_REJECTED: int = int(mavlink.MAV_RESULT_TEMPORARILY_REJECTED)
 DENIED: int = int(mavlink.MAV_RESULT_DENIED)
 FAILED: int = int(mavlink.MAV_RESULT_FAILED)
 FORCE_ARM_MAGIC = 21196
+LAND_DISARM_S = 2.0
 RK4_SUBSTEPS = 2  # per plant step (SIM_TS); converged, see tests/sim/test_closed_loop.py
 
 
@@ -93,6 +94,7 @@ class Autopilot:
         self.guided_levelled = False
         self.no_fallback_since_s: float | None = None
         self.takeoff_alt_m: float | None = None
+        self._landed_since_s: float | None = None
         self.setpoint = Setpoint()
         self.last_proof_of_life_s = -math.inf
         self.armed_at_s = 0.0
@@ -495,6 +497,7 @@ class Autopilot:
             self._inner_accum = 0.0
         self.plant.advance(dt, self._u1, self._moments, RK4_SUBSTEPS)
         self._ground()
+        self._land_detector(now)
         self.u_applied = self.plant.u_applied
         if not all(math.isfinite(x) for x in self.plant.state):
             self.events.append(Event(SEV_CRITICAL, "SIM: state became non-finite; plant reset"))
@@ -502,6 +505,18 @@ class Autopilot:
             self.reset()
             return
         self.sensor.sample(self.euler, self.euler_rate)
+
+    def _land_detector(self, now: float) -> None:
+        """In LAND, on the ground for LAND_DISARM_S: disarm, as PX4 (COM_DISARM_LAND) and ArduPilot do."""
+        if self.mode.behaviour is not Behaviour.LAND or not self.landed:
+            self._landed_since_s = None
+            return
+        if self._landed_since_s is None:
+            self._landed_since_s = now
+        elif now - self._landed_since_s >= LAND_DISARM_S:
+            self.events.append(Event(SEV_INFO, "Landing detected: disarming"))
+            self.arm(False, False, now)
+            self._landed_since_s = None
 
     def _ground(self) -> None:
         """The ground at z = 0: the vehicle rests on it (no sinking through, no sliding)."""

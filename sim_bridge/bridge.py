@@ -353,6 +353,8 @@ class SimBridge:
                 result, _ = self.ap.set_mode(self.flavour.mode_by_custom(custom), now)
             else:
                 result = DENIED
+        elif cmd == M.MAV_CMD_NAV_LAND:
+            result, _ = self.ap.set_mode(self.flavour.mode_by_name("LAND"), now)
         elif cmd == M.MAV_CMD_NAV_TAKEOFF and self.flavour.name == "ardupilot":
             result, _ = self.ap.takeoff(p[6] if finite(6) else math.nan)
         elif cmd == M.MAV_CMD_SET_MESSAGE_INTERVAL:
