@@ -90,7 +90,9 @@ def file_profile(path: str | Path, scale: float = 1.0) -> Profile:
     """
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ParameterError(f"disturbance file {p}: not a UTF-8 text file") from None
     except OSError as exc:
         raise ParameterError(f"cannot read disturbance file {p}: {exc.strerror}") from None
     ts: list[float] = []

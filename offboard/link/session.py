@@ -81,7 +81,8 @@ class AutopilotSession:
         self.target: tuple[int, int] = target if target is not None else (0, 0)
         self.heartbeat: MAVLinkMessage | None = None
         self.heartbeat_monotonic = -math.inf
-        self.statustexts: list[str] = []
+        self.statustexts: list[str] = []  # the last 20
+        self.statustext_count = 0
         self._heartbeat_event = asyncio.Event()
         self._acks: dict[int, asyncio.Future[int]] = {}
         self._params: dict[str, list[asyncio.Future[MAVLinkMessage]]] = {}
@@ -255,6 +256,7 @@ class AutopilotSession:
         elif mtype == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
             self.statustexts = [*self.statustexts[-19:], text.rstrip("\0")]
+            self.statustext_count += 1
         elif mtype == "COMMAND_ACK":
             fut = self._acks.get(int(msg.command))
             if fut is not None and not fut.done():

@@ -36,7 +36,7 @@ async def _serve(pset: ParamSet, config: RunConfig) -> int:
         if task in done:
             waiter.cancel()
             return task.result()
-        print("stop requested: handing back", flush=True)
+        print("stop requested", flush=True)
         sup.request_stop()
         if not sup.watching:
             task.cancel()

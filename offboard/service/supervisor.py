@@ -70,6 +70,12 @@ RATE_TOLERANCE = 0.05  # re-discretize when the measured rate is this far from t
 POSITION_RATE_HZ = 20.0
 
 
+def _result_name(result: int) -> str:
+    """DENIED, TEMPORARILY_REJECTED, … (or "no answer")."""
+    names = M.enums["MAV_RESULT"]
+    return names[result].name.removeprefix("MAV_RESULT_") if result in names else "no answer"
+
+
 @dataclass(frozen=True, kw_only=True)
 class RunConfig:
     """Everything `offboard run` was asked to do (validated by the CLI)."""
@@ -195,12 +201,13 @@ class Supervisor:
         if result == M.MAV_RESULT_ACCEPTED:
             log.info("asked for %s at %g Hz", name, rate_hz)
             return
+        result_text = _result_name(result)
         if self.spec is not None and self.spec.name == "ardupilot":  # older firmware: the data-stream groups
             stream = M.MAV_DATA_STREAM_EXTRA1 if msgid == M.MAVLINK_MSG_ID_ATTITUDE else M.MAV_DATA_STREAM_POSITION
             s.send(M.MAVLink_request_data_stream_message(*s.target, stream, round(rate_hz), 1))
-            log.info("SET_MESSAGE_INTERVAL for %s answered %s: asked with REQUEST_DATA_STREAM", name, result)
+            log.info("SET_MESSAGE_INTERVAL for %s answered %s: asked with REQUEST_DATA_STREAM", name, result_text)
             return
-        (log.warning if required else log.info)("SET_MESSAGE_INTERVAL for %s answered %s", name, result)
+        (log.warning if required else log.info)("SET_MESSAGE_INTERVAL for %s answered %s", name, result_text)
 
     # -- 2. configuration -------------------------------------------------------------------
     async def _check_configuration(self) -> None:
@@ -300,6 +307,8 @@ class Supervisor:
         if abs(rate * loop.controller.ts_s - 1.0) > RATE_TOLERANCE:
             setup, ctl = self._build_setup(1.0 / rate, loop.vertical.hover_thrust)
             loop.replace_controller(setup, ctl)
+        if not loop.vertical.has_position((loop.clock.last_ms or 0) / 1000.0):
+            print("no LOCAL_POSITION_NED: no altitude hold; holding the hover thrust, tilt-compensated", flush=True)
         ts, stated = loop.controller.ts_s, self.pset.design_spec.ts_s
         if abs(ts / stated - 1.0) > 1e-9:
             log.info("design carried to the rate flown: T = %.2f ms (stated at %.2f ms)", 1000.0 * ts, 1000.0 * stated)
@@ -321,7 +330,7 @@ class Supervisor:
                 raise EngageError(f"the vehicle did not enter {name} (still {s.mode}; last answer: {last})")
             try:
                 result = await s.command(M.MAV_CMD_DO_SET_MODE, *spec.set_mode_params(mode), timeout=0.5, retries=1)
-                last = M.enums["MAV_RESULT"][result].name if result in M.enums["MAV_RESULT"] else str(result)
+                last = _result_name(result)
             except LinkTimeoutError:
                 pass
             s.send(M.MAVLink_command_long_message(*s.target, M.MAV_CMD_REQUEST_MESSAGE, 0, 0, 0, 0, 0, 0, 0, 0))
@@ -337,6 +346,7 @@ class Supervisor:
             waited = time.monotonic() - t0
             if waited > self.config.arm_timeout_s:
                 raise ArmError(f"the vehicle refused to arm for {self.config.arm_timeout_s:g} s (last: {last})")
+            seen = s.statustext_count
             try:
                 result = await s.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout=1.0, retries=2)
             except LinkTimeoutError:
@@ -345,13 +355,13 @@ class Supervisor:
                 with contextlib.suppress(LinkTimeoutError):
                     await s.wait_until(lambda: s.armed, 3.0, "armed")
                 continue
-            why = s.statustexts[-1] if s.statustexts else ""
-            name = M.enums["MAV_RESULT"][result].name if result in M.enums["MAV_RESULT"] else "no answer"
-            last = f"{name}{': ' + why if why else ''}"
+            await asyncio.sleep(0.2)  # the autopilot says why in a STATUSTEXT around its ACK
+            why = s.statustexts[-1] if s.statustext_count > seen else ""
+            last = f"{_result_name(result)}{': ' + why if why else ''}"
             if waited >= next_report:
                 print(f"arming: {last}; retrying until the vehicle is ready ({waited:.0f} s)", flush=True)
                 next_report = waited + 5.0
-            await asyncio.sleep(1.0)
+            await asyncio.sleep(0.8)
         print(f"armed after {time.monotonic() - t0:.1f} s", flush=True)
 
     async def _engage(self) -> None:

@@ -232,3 +232,63 @@ def test_each_output_mode_flies_the_papers_disturbance_schedule_in_real_time(
     assert "handing back" not in s.output
     code, _ = s.stop(signal.SIGINT)
     assert code == 0, s.output
+
+
+def test_setpoints_flow_within_two_seconds_of_launch(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    """PX4 takes OFFBOARD only with a setpoint stream: the first accepted switch times the stream's start."""
+    v = vehicle("--flavour", "px4")
+    t0 = time.monotonic()
+    s = service("--connect", v.url, "--configure")
+    while v.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) != M.MAV_RESULT_ACCEPTED:
+        assert time.monotonic() - t0 < 2.5, "no setpoint stream 2.5 s after launch"
+        time.sleep(0.05)
+    assert time.monotonic() - t0 < 2.5
+    code, took = s.stop(signal.SIGTERM)  # disarmed in OFFBOARD: never in control, nothing to hand back
+    assert code == 0 and took < 2.0, s.output
+
+
+def test_arming_is_retried_until_the_vehicle_is_ready_with_progress(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    v = vehicle("--flavour", "px4")
+    v.gcs.param_set_send("SIM_ARM_DELAY", 6.0)  # simulated seconds since boot, like an EKF waiting for GPS
+    assert v.recv("PARAM_VALUE", 3.0, lambda p: p.param_id == "SIM_ARM_DELAY" and p.param_value == 6.0)
+    s = service("--connect", v.url, "--engage", "--arm", "--configure")
+    s.wait_for(r"arming: DENIED: Arming denied: estimator not ready .* retrying until the vehicle is ready", 10)
+    secs = float(s.wait_for(r"armed after ([\d.]+) s", 15).group(1))
+    assert secs > 1.0
+    s.wait_for(r"in control", 5)
+    assert s.stop(signal.SIGINT)[0] == 0
+
+
+def test_a_vehicle_that_never_arms_is_its_own_exit_code(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    v = vehicle("--flavour", "px4")
+    v.gcs.param_set_send("SIM_ARM_DELAY", 600.0)
+    assert v.recv("PARAM_VALUE", 3.0, lambda p: p.param_id == "SIM_ARM_DELAY")
+    s = service("--connect", v.url, "--engage", "--arm", "--configure", "--arm-timeout", "3")
+    assert s.wait(30) == 8, s.output
+    assert "refused to arm for 3 s" in s.output and "Traceback" not in s.output
+
+
+def test_ardupilot_attach_in_guided_nogps_and_release(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    v = vehicle("--flavour", "ardupilot")
+    s = service("--connect", v.url, "--ref-deg", "4", "0", "0")
+    s.wait_for(r"design flown at its own T = 10\.00 ms")
+    assert v.command(M.MAV_CMD_DO_SET_MODE, 1, 20) == M.MAV_RESULT_ACCEPTED  # the pilot: GUIDED_NOGPS
+    assert v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+    s.wait_for(r"in control", 5)
+    time.sleep(2.5)
+    v.drain()
+    roll = _roll_deg(v, 1.0)
+    assert roll and min(roll) > 3.5 and max(roll) < 4.5, roll
+    assert v.command(M.MAV_CMD_DO_SET_MODE, 1, 2) == M.MAV_RESULT_ACCEPTED  # ALT_HOLD
+    s.wait_for(r"released: the vehicle is in ALT_HOLD", 5)
+    code, took = s.stop(signal.SIGTERM)
+    assert code == 0 and took < 2.0, s.output
+    assert "handing back" not in s.output  # not in control: nothing to hand back
