@@ -29,8 +29,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput
-from offboard.control.design import ControllerDesign
+from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.kinematics import euler_rates_from_body_rates
 from offboard.control.model import Vec3
 from offboard.link.frames import quat_from_euler
@@ -49,7 +48,6 @@ LIFT_OFF_M = 0.3  # during a take-off, below this height above the start the con
 GIMBAL_LIMIT_RAD = math.radians(85.0)  # |pitch| beyond this: eq. (1) is ill-conditioned, refuse the sample
 Trip = Callable[[str], None]
 Send = Callable[[MAVLinkMessage], None]
-Recorder = Callable[[float, AttitudeMeasurement, Vec3, ControlOutput | None], None]
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,7 +94,6 @@ class FlightLoop:
         envelope: Envelope | None = None,
         standby: bool = True,
         on_trip: Trip | None = None,
-        recorder: Recorder | None = None,
     ) -> None:
         self.setup = setup
         self.controller = controller
@@ -108,21 +105,18 @@ class FlightLoop:
         self._send = send
         self._target = target
         self._on_trip = on_trip
-        self._recorder = recorder
         self.clock = SampleClock(controller.ts_s)
         self.stats = FlightStats()
         self.in_control = False
         self.tripped: str | None = None
         self._engage_ms: int | None = None
         self._heading = 0.0
-        self._hold_att: Vec3 = (0.0, 0.0, 0.0)
         self._last_u: Vec3 | None = None
         self._last_msg: MAVLinkMessage | None = None
         self._last_thrust = vertical.hover_thrust
         self._needs_reset = True
         self._climb_to_m: float | None = None
         self._on_ground_below_m: float | None = None
-        self.last_euler: Vec3 | None = None
         self.last_sample_monotonic = -math.inf
 
     # -- supervisor's side ------------------------------------------------------------------
@@ -150,10 +144,6 @@ class FlightLoop:
         self.controller = controller
         self.clock.period_s = controller.ts_s
         self._needs_reset = True
-
-    @property
-    def design(self) -> ControllerDesign:
-        return self.controller.design
 
     # -- the per-sample path ----------------------------------------------------------------
     def on_attitude(self, msg: MAVLinkMessage) -> None:
@@ -186,8 +176,6 @@ class FlightLoop:
         body = (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))
         now_s = t_ms / 1000.0
         valid = _finite(*euler, *body) and abs(euler[1]) < GIMBAL_LIMIT_RAD
-        if valid:
-            self.last_euler = euler
         if not self.in_control or self.tripped is not None:
             if valid and self.standby_enabled:
                 self._send_standby(euler, now_s, t_ms)
@@ -237,8 +225,6 @@ class FlightLoop:
             self._trip(f"diverged (attitude error {math.degrees(max(flown)):.1f}° on a flown axis)")
         st.controlled += 1
         self._send_u(u, euler, now_s, t_ms)
-        if self._recorder is not None:
-            self._recorder(t_rel, meas, ref, out)
 
     # -- helpers ----------------------------------------------------------------------------
     def _engage(self, meas: AttitudeMeasurement, t_ms: int, now_s: float) -> None:
@@ -276,8 +262,6 @@ class FlightLoop:
         thrust = self._thrust(euler, now_s)
         msg = self.setup.encoder.message(u, euler, t_ms * 1000, self._target(), thrust)
         self._last_u = u
-        if self.setup.name == "attitude":
-            self._hold_att = u
         self._last_msg = msg
         self._send(msg)
         self.stats.answered += 1

@@ -52,7 +52,7 @@ from offboard.link.flavours import (
     FlavourSpec,
     flavour_for_autopilot,
 )
-from offboard.link.mavlink import MAVLinkMessage, mavlink
+from offboard.link.mavlink import mavlink
 from offboard.link.session import AutopilotSession
 from offboard.service.flight import Envelope, FlightLoop
 from offboard.service.modes import OutputSetup, output_setup
@@ -106,11 +106,9 @@ class Supervisor:
         self.spec: FlavourSpec | None = None
         self.loop: FlightLoop | None = None
         self.measured_rate_hz: float | None = None
-        self.hand_backs: list[str] = []
         self._trip_event = asyncio.Event()
         self._trip_reason: str | None = None
         self._blocked = False  # after an automatic hand-back: wait for the pilot's next switch
-        self._was_in_control = False
         self._stop = asyncio.Event()
         self.watching = False  # in the watch phase: a stop request hands back instead of cancelling
 
@@ -408,7 +406,6 @@ class Supervisor:
     def _take_control(self, climb_to_m: float | None = None) -> None:
         assert self.loop is not None
         self.loop.take_control(climb_to_m)
-        self._was_in_control = True
         self._blocked = False
         self._trip_reason = None
         self._trip_event.clear()
@@ -459,7 +456,6 @@ class Supervisor:
         spec, loop, s = self.spec, self.loop, self.session
         assert spec is not None and loop is not None
         print(f"handing back: {reason}", flush=True)
-        self.hand_backs.append(reason)
         loop.release()
         loop.standby_enabled = True
         modes = (self.config.hold_mode,) if self.config.hold_mode else spec.hold_modes
@@ -500,7 +496,3 @@ class Supervisor:
             st.ignored,
             st.max_latency_s * 1000.0,
         )
-
-    @property
-    def last_heartbeat(self) -> MAVLinkMessage | None:
-        return self.session.heartbeat
