@@ -91,9 +91,11 @@ class AutopilotSession:
         self._hb_task: asyncio.Task[None] | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
-    async def open(self) -> None:
+    async def open(self, *, heartbeats: bool = True) -> None:
+        """Open the link; ``heartbeats=False``: the caller runs :meth:`heartbeat_loop` in its own task group."""
         await self.link.open()
-        self._hb_task = asyncio.create_task(self._heartbeat_loop())
+        if heartbeats:
+            self._hb_task = asyncio.create_task(self.heartbeat_loop())
 
     async def close(self) -> None:
         if self._hb_task is not None:
@@ -109,7 +111,8 @@ class AutopilotSession:
     async def __aexit__(self, *exc: object) -> None:
         await self.close()
 
-    async def _heartbeat_loop(self) -> None:
+    async def heartbeat_loop(self) -> None:
+        """Our HEARTBEAT at 1 Hz, forever (a companion computer: ONBOARD_CONTROLLER, autopilot INVALID)."""
         msg = mavlink.MAVLink_heartbeat_message(
             mavlink.MAV_TYPE_ONBOARD_CONTROLLER, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
         )

@@ -117,8 +117,26 @@ class Supervisor:
         self._stop.set()
 
     async def run(self) -> int:
-        """Fly until :meth:`request_stop`; 0 after a clean hand-back or when never in control."""
-        await self.session.open()
+        """Fly until :meth:`request_stop`; 0 after a clean hand-back or when never in control.
+
+        One task group per vehicle: our heartbeat and the supervisor. The reader, the control loop
+        and the sender are one path, the datagram callback (each ATTITUDE answered from the receive
+        path, no timer between the two); a crash of either task ends the group, and the vehicle's
+        own failsafe takes over from a silent companion.
+        """
+        await self.session.open(heartbeats=False)
+        try:
+            async with asyncio.TaskGroup() as group:
+                beat = group.create_task(self.session.heartbeat_loop(), name="heartbeat")
+                fly = group.create_task(self._fly(), name="supervisor")
+                fly.add_done_callback(lambda _t: beat.cancel())
+            return fly.result()
+        except BaseExceptionGroup as eg:  # one task failed: raise its error, not the group
+            raise eg.exceptions[0] from None
+        finally:
+            await self.session.close()
+
+    async def _fly(self) -> int:
         unsub: list[object] = []
         try:
             await self._handshake(unsub)
@@ -130,7 +148,6 @@ class Supervisor:
         finally:
             for u in unsub:
                 u()  # type: ignore[operator]
-            await self.session.close()
 
     # -- 1. handshake -----------------------------------------------------------------------
     async def _handshake(self, unsub: list[object]) -> None:

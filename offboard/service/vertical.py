@@ -107,7 +107,7 @@ class VerticalLoop:
         if positioned and self.altitude_ref_m is not None:
             err = self.altitude_ref_m - self._alt_m
             v_ref = max(-g.max_climb_m_s, min(g.max_climb_m_s, g.pos_p * err))
-            self._integral = max(-2.0, min(2.0, self._integral + err * dt))
+            self._integral = max(-6.0, min(6.0, self._integral + err * dt))  # ±2.4 m/s²: a hover 25 % off
             a_up = g.vel_p * (v_ref - self._v_up_m_s) + g.ki * self._integral
             a_up = max(-g.max_accel_m_s2, min(g.max_accel_m_s2, a_up))
         r, p = euler_rad[0], euler_rad[1]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import signal
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -292,3 +293,33 @@ def test_ardupilot_attach_in_guided_nogps_and_release(
     code, took = s.stop(signal.SIGTERM)
     assert code == 0 and took < 2.0, s.output
     assert "handing back" not in s.output  # not in control: nothing to hand back
+
+
+def test_attach_takes_over_at_once_a_vehicle_already_in_offboard(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    v = vehicle("--flavour", "px4")
+    stop = threading.Event()
+
+    def other_client() -> None:  # someone else flies it in OFFBOARD (level, hover thrust) until we start
+        while not stop.is_set():
+            v.gcs.mav.set_attitude_target_send(0, 1, 1, 7, (1, 0, 0, 0), 0, 0, 0, 0.5)
+            time.sleep(0.05)
+
+    t = threading.Thread(target=other_client, daemon=True)
+    t.start()
+    try:
+        time.sleep(1.0)
+        assert v.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == M.MAV_RESULT_ACCEPTED
+        assert v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED
+        v.wait_mode("OFFBOARD")
+        s = service("--connect", v.url, "--configure")
+        s.wait_for(r"in control", 8)
+    finally:
+        stop.set()
+        t.join()
+    time.sleep(1.5)  # ours alone now: still OFFBOARD, flown by the law
+    assert v.mode() == "OFFBOARD"
+    code, took = s.stop(signal.SIGINT)
+    assert code == 0 and took < 5.0, s.output
+    v.wait_mode("LOITER")
