@@ -3,11 +3,16 @@
 from __future__ import annotations
 
 import contextlib
+import heapq
 import os
+import random
+import select
 import signal
 import socket
 import subprocess
 import sys
+import threading
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -50,6 +55,72 @@ class Bridge:
 
     def log_text(self) -> str:
         return self.log.read_text()
+
+
+class UdpRelay:
+    """vehicle (udpout → ``bridge_port``) ⇄ relay ⇄ service (udpin on ``service_port``), seeded: towards the
+    service it drops ``loss``, duplicates ``dup`` and delays datagrams by a random 0..``jitter_s`` (so some
+    arrive out of order); towards the vehicle it drops ``loss_up``. ``counts`` covers both directions."""
+
+    def __init__(
+        self, *, loss: float, dup: float = 0.0, jitter_s: float = 0.0, loss_up: float = 0.0, seed: int = 7
+    ) -> None:
+        self.bridge_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.bridge_side.bind(("127.0.0.1", 0))
+        self.service_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.service_side.bind(("127.0.0.1", 0))
+        self.bridge_port = int(self.bridge_side.getsockname()[1])
+        self.service_port = free_port()
+        self.loss, self.dup, self.jitter_s, self.loss_up = loss, dup, jitter_s, loss_up
+        self.rng = random.Random(seed)
+        self.counts = {"dropped": 0, "duplicated": 0, "passed": 0}
+        self._queue: list[tuple[float, int, bytes]] = []
+        self._n = 0
+        self._bridge_addr: tuple[str, int] | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        socks = [self.bridge_side, self.service_side]
+        while not self._stop.is_set():
+            now = time.monotonic()
+            while self._queue and self._queue[0][0] <= now:
+                _, _, data = heapq.heappop(self._queue)
+                with contextlib.suppress(OSError):
+                    self.service_side.sendto(data, ("127.0.0.1", self.service_port))
+            wait = max(0.0, min(0.01, self._queue[0][0] - now)) if self._queue else 0.01
+            ready, _, _ = select.select(socks, [], [], wait)
+            for s in ready:
+                try:
+                    data, addr = s.recvfrom(65536)
+                except OSError:
+                    continue
+                if s is self.bridge_side:
+                    self._bridge_addr = addr
+                    if self.rng.random() < self.loss:
+                        self.counts["dropped"] += 1
+                        continue
+                    copies = 2 if self.rng.random() < self.dup else 1
+                    self.counts["duplicated"] += copies - 1
+                    for _ in range(copies):
+                        self._n += 1
+                        t = time.monotonic() + self.rng.uniform(0.0, self.jitter_s)
+                        heapq.heappush(self._queue, (t, self._n, data))
+                    self.counts["passed"] += 1
+                elif self._bridge_addr is not None:
+                    if self.rng.random() < self.loss_up:
+                        self.counts["dropped"] += 1
+                        continue
+                    self.counts["passed"] += 1
+                    with contextlib.suppress(OSError):
+                        self.bridge_side.sendto(data, self._bridge_addr)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+        self.bridge_side.close()
+        self.service_side.close()
 
 
 @pytest.fixture

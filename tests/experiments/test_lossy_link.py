@@ -8,77 +8,22 @@ must be the one flown over a perfect link.
 
 from __future__ import annotations
 
-import contextlib
 import json
-import random
-import select
-import socket
 import subprocess
 import sys
-import threading
 from collections.abc import Callable, Iterator
 
 import pytest
 
-from tests.conftest import Bridge, free_port
-
-
-class LossyRelay:
-    """bridge (udpout → ``bridge_port``) ⇄ relay ⇄ service (udpin on ``service_port``), dropping ``loss``."""
-
-    def __init__(self, loss: float, seed: int) -> None:
-        self.bridge_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.bridge_side.bind(("127.0.0.1", 0))
-        self.service_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.service_side.bind(("127.0.0.1", 0))
-        self.bridge_port = self.bridge_side.getsockname()[1]
-        self.service_port = free_port()
-        self.loss = loss
-        self.rng = random.Random(seed)
-        self.dropped = 0
-        self.passed = 0
-        self._bridge_addr: tuple[str, int] | None = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        socks = [self.bridge_side, self.service_side]
-        while not self._stop.is_set():
-            ready, _, _ = select.select(socks, [], [], 0.1)
-            for s in ready:
-                try:
-                    data, addr = s.recvfrom(65536)
-                except OSError:
-                    continue
-                if s is self.bridge_side:
-                    self._bridge_addr = addr
-                    dest: tuple[str, int] | None = ("127.0.0.1", self.service_port)
-                    out = self.service_side
-                else:
-                    dest, out = self._bridge_addr, self.bridge_side
-                if dest is None:
-                    continue
-                if self.rng.random() < self.loss:
-                    self.dropped += 1
-                    continue
-                self.passed += 1
-                with contextlib.suppress(OSError):  # the service may not listen yet
-                    out.sendto(data, dest)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.bridge_side.close()
-        self.service_side.close()
+from tests.conftest import Bridge, UdpRelay
 
 
 @pytest.fixture
-def relay() -> Iterator[Callable[[float], LossyRelay]]:
-    made: list[LossyRelay] = []
+def relay() -> Iterator[Callable[[float], UdpRelay]]:
+    made: list[UdpRelay] = []
 
-    def make(loss: float) -> LossyRelay:
-        r = LossyRelay(loss, seed=1214 + len(made))
+    def make(loss: float) -> UdpRelay:
+        r = UdpRelay(loss=loss, loss_up=loss, seed=1214 + len(made))
         made.append(r)
         return r
 
@@ -88,7 +33,7 @@ def relay() -> Iterator[Callable[[float], LossyRelay]]:
 
 
 def test_a_lossy_link_flies_the_same_flight(
-    start_bridge: Callable[..., Bridge], relay: Callable[[float], LossyRelay]
+    start_bridge: Callable[..., Bridge], relay: Callable[[float], UdpRelay]
 ) -> None:
     reports = {}
     for loss in (0.0, 0.01):
@@ -101,7 +46,7 @@ def test_a_lossy_link_flies_the_same_flight(
             check=False, capture_output=True, text=True, timeout=300,
         )
         assert out.returncode == 0, out.stderr
-        reports[loss] = (json.loads(out.stdout), r.dropped, r.passed)
+        reports[loss] = (json.loads(out.stdout), r.counts["dropped"], r.counts["passed"])
         bridge.stop()
     clean, _, _ = reports[0.0]
     lossy, dropped, passed = reports[0.01]

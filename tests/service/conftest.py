@@ -7,13 +7,9 @@ station, which watches modes and attitude and switches modes like a pilot would.
 from __future__ import annotations
 
 import contextlib
-import heapq
 import os
-import random
 import re
-import select
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -25,9 +21,9 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
-from tests.conftest import Bridge, free_port, start_bridge
+from tests.conftest import Bridge, UdpRelay, free_port, start_bridge
 
-__all__ = ["Bridge", "JitterRelay", "Service", "Vehicle", "free_port", "relay", "start_bridge", "vehicle"]
+__all__ = ["Bridge", "Service", "UdpRelay", "Vehicle", "free_port", "relay", "start_bridge", "vehicle"]
 
 M = mavutil.mavlink
 
@@ -169,7 +165,7 @@ class Vehicle:
 def vehicle(start_bridge: Callable[..., Bridge]) -> Iterator[Callable[..., Vehicle]]:
     opened: list[Any] = []
 
-    def make(*bridge_args: str, relay: JitterRelay | None = None) -> Vehicle:
+    def make(*bridge_args: str, relay: UdpRelay | None = None) -> Vehicle:
         """``relay``: the service's link goes through it (the bridge sends to the relay)."""
         service_port, gcs_port = free_port(), free_port()
         first = relay.bridge_port if relay is not None else service_port
@@ -211,72 +207,12 @@ def service() -> Iterator[Callable[..., Service]]:
         s.kill()
 
 
-class JitterRelay:
-    """vehicle (udpout → ``bridge_port``) ⇄ relay ⇄ service (udpin on ``service_port``): towards the
-    service it drops, duplicates and delays datagrams by a random 0..``jitter_s`` (so some arrive out of
-    order); towards the vehicle it drops ``loss_up``. Seeded."""
-
-    def __init__(self, *, loss: float, dup: float, jitter_s: float, loss_up: float = 0.0, seed: int = 7) -> None:
-        self.bridge_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.bridge_side.bind(("127.0.0.1", 0))
-        self.service_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.service_side.bind(("127.0.0.1", 0))
-        self.bridge_port = int(self.bridge_side.getsockname()[1])
-        self.service_port = free_port()
-        self.loss, self.dup, self.jitter_s, self.loss_up = loss, dup, jitter_s, loss_up
-        self.rng = random.Random(seed)
-        self.counts = {"dropped": 0, "duplicated": 0, "passed": 0}
-        self._queue: list[tuple[float, int, bytes]] = []
-        self._n = 0
-        self._bridge_addr: tuple[str, int] | None = None
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        socks = [self.bridge_side, self.service_side]
-        while not self._stop.is_set():
-            now = time.monotonic()
-            while self._queue and self._queue[0][0] <= now:
-                _, _, data = heapq.heappop(self._queue)
-                with contextlib.suppress(OSError):
-                    self.service_side.sendto(data, ("127.0.0.1", self.service_port))
-            wait = max(0.0, min(0.01, self._queue[0][0] - now)) if self._queue else 0.01
-            ready, _, _ = select.select(socks, [], [], wait)
-            for s in ready:
-                try:
-                    data, addr = s.recvfrom(65536)
-                except OSError:
-                    continue
-                if s is self.bridge_side:
-                    self._bridge_addr = addr
-                    if self.rng.random() < self.loss:
-                        self.counts["dropped"] += 1
-                        continue
-                    copies = 2 if self.rng.random() < self.dup else 1
-                    self.counts["duplicated"] += copies - 1
-                    for _ in range(copies):
-                        self._n += 1
-                        t = time.monotonic() + self.rng.uniform(0.0, self.jitter_s)
-                        heapq.heappush(self._queue, (t, self._n, data))
-                    self.counts["passed"] += 1
-                elif self._bridge_addr is not None and self.rng.random() >= self.loss_up:
-                    with contextlib.suppress(OSError):
-                        self.bridge_side.sendto(data, self._bridge_addr)
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join(timeout=2)
-        self.bridge_side.close()
-        self.service_side.close()
-
-
 @pytest.fixture
-def relay() -> Iterator[Callable[..., JitterRelay]]:
-    made: list[JitterRelay] = []
+def relay() -> Iterator[Callable[..., UdpRelay]]:
+    made: list[UdpRelay] = []
 
-    def make(**kw: float) -> JitterRelay:
-        r = JitterRelay(**kw)  # type: ignore[arg-type]
+    def make(**kw: float) -> UdpRelay:
+        r = UdpRelay(**kw)  # type: ignore[arg-type]
         made.append(r)
         return r
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from tests.service.conftest import JitterRelay, Service, Vehicle, write
+from tests.service.conftest import Service, UdpRelay, Vehicle, write
 
 M = mavutil.mavlink
 
@@ -172,7 +172,7 @@ def test_one_design_flies_every_link_rate_measured_from_time_boot_ms(
 
 
 def test_jitter_drops_duplicates_and_reordering_are_flown_through(
-    vehicle: Callable[..., Vehicle], service: Callable[..., Service], relay: Callable[..., JitterRelay]
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], relay: Callable[..., UdpRelay]
 ) -> None:
     r = relay(loss=0.05, dup=0.05, jitter_s=0.006, loss_up=0.02)
     v = vehicle("--flavour", "px4", relay=r)
