@@ -81,6 +81,33 @@ def _add_experiment_args(p: argparse.ArgumentParser, plot_dir: str) -> None:
     p.add_argument("--fail-on-divergence", action="store_true", help=f"exit {EXIT_DIVERGED} if a run diverged")
 
 
+def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
+    """How to reach, check, engage and hand back a vehicle: shared by `run` and `identify`."""
+    p.add_argument("--connect", metavar="URL", default="udpin:127.0.0.1:14540",
+                     help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or DEVICE,BAUD "
+                     "(default udpin:127.0.0.1:14540, PX4 SITL's offboard link)")
+    p.add_argument("--output", choices=["rates", "attitude", "actuator"],
+                     help="rates: body-rate setpoints (default); attitude: attitude setpoints; "
+                     "actuator: torque channels (sim-bridge only)")
+    p.add_argument("--params", help="parameter file or shipped set (default: the shipped design for --output)")
+    p.add_argument("--rate", type=_positive_float, metavar="HZ",
+                     help="the ATTITUDE rate to ask for (default: the design's sample rate)")
+    p.add_argument("--engage", action="store_true", help="switch the vehicle to OFFBOARD / GUIDED_NOGPS ourselves")
+    p.add_argument("--arm", action="store_true", help="with --engage: arm (retried until the vehicle is ready)")
+    p.add_argument("--takeoff", type=_positive_float, metavar="ALT", help="with --engage --arm: climb ALT m")
+    p.add_argument("--configure", action="store_true",
+                     help="set the vehicle's failsafe parameters this service needs (prints old and new values)")
+    p.add_argument("--hold-mode", help="hand-back mode (default: PX4 LOITER = Hold; ArduPilot BRAKE, else GUIDED); "
+                   "stick modes (POSCTL, ALTCTL, LOITER, ALT_HOLD) only if you name them")
+    p.add_argument("--max-tilt-deg", type=_positive_float, default=45.0, help="envelope: hand back beyond this tilt")
+    p.add_argument("--max-rate-deg-s", type=_positive_float, default=250.0, help="envelope: largest body rate")
+    p.add_argument("--stale-s", type=_positive_float, default=0.5, help="hand back after this long without ATTITUDE")
+    p.add_argument("--wait", type=_positive_float, default=30.0, help="seconds to wait for the vehicle's HEARTBEAT")
+    p.add_argument("--arm-timeout", type=_positive_float, default=120.0, help="seconds to keep retrying to arm")
+    p.add_argument("--status-interval", type=_positive_float, default=5.0, help="seconds between status lines")
+    p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="offboard",
@@ -142,20 +169,7 @@ def _build_parser() -> argparse.ArgumentParser:
         description="Attach (default: take over when the vehicle is put in OFFBOARD / GUIDED_NOGPS) or --engage. "
         "Ctrl-C or SIGTERM hands the vehicle back to a hold mode (PX4 Hold; ArduPilot BRAKE, else GUIDED).",
     )
-    run.add_argument("--connect", metavar="URL", default="udpin:127.0.0.1:14540",
-                     help="udpin:HOST:PORT, udpout:HOST:PORT, tcp:HOST:PORT, tcpin:HOST:PORT or DEVICE,BAUD "
-                     "(default udpin:127.0.0.1:14540, PX4 SITL's offboard link)")
-    run.add_argument("--output", choices=["rates", "attitude", "actuator"],
-                     help="rates: body-rate setpoints (default); attitude: attitude setpoints; "
-                     "actuator: torque channels (sim-bridge only)")
-    run.add_argument("--params", help="parameter file or shipped set (default: the shipped design for --output)")
-    run.add_argument("--rate", type=_positive_float, metavar="HZ",
-                     help="the ATTITUDE rate to ask for (default: the design's sample rate)")
-    run.add_argument("--engage", action="store_true", help="switch the vehicle to OFFBOARD / GUIDED_NOGPS ourselves")
-    run.add_argument("--arm", action="store_true", help="with --engage: arm (retried until the vehicle is ready)")
-    run.add_argument("--takeoff", type=_positive_float, metavar="ALT", help="with --engage --arm: climb ALT m")
-    run.add_argument("--configure", action="store_true",
-                     help="set the vehicle's failsafe parameters this service needs (prints old and new values)")
+    _add_vehicle_args(run)
     run.add_argument("--axes", default="roll,pitch,yaw",
                      help="axes the paper's law flies (the others hold zero rate / level / heading)")
     run.add_argument("--ref-deg", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
@@ -163,15 +177,22 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--ref-file", type=Path, help="reference steps: CSV t_s,roll_deg,pitch_deg,yaw_deg")
     run.add_argument("--ref-sine", action="append", default=[], metavar="AXIS:AMP_DEG:FREQ_HZ",
                      help="add a sine to the reference (repeatable)")
-    run.add_argument("--hold-mode", help="hand-back mode (default: PX4 LOITER = Hold; ArduPilot BRAKE, else GUIDED); "
-                     "stick modes (POSCTL, ALTCTL, LOITER, ALT_HOLD) only if you name them")
-    run.add_argument("--max-tilt-deg", type=_positive_float, default=45.0, help="envelope: hand back beyond this tilt")
-    run.add_argument("--max-rate-deg-s", type=_positive_float, default=250.0, help="envelope: largest body rate")
-    run.add_argument("--stale-s", type=_positive_float, default=0.5, help="hand back after this long without ATTITUDE")
-    run.add_argument("--wait", type=_positive_float, default=30.0, help="seconds to wait for the vehicle's HEARTBEAT")
-    run.add_argument("--arm-timeout", type=_positive_float, default=120.0, help="seconds to keep retrying to arm")
-    run.add_argument("--status-interval", type=_positive_float, default=5.0, help="seconds between status lines")
-    run.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+
+    ident = sub.add_parser(
+        "identify",
+        help="fly doublets one axis at a time, fit the autopilot's inner loop, write a parameter file for run",
+        description="With the vehicle airborne (--engage --arm --takeoff ALT, or attached when the pilot switches "
+        "to OFFBOARD / GUIDED_NOGPS), excite each axis with bounded doublets, hand back, fit first order + delay "
+        "(rates) or second order + delay (attitude), check the fit on data not used to fit, write the design.",
+    )
+    _add_vehicle_args(ident)
+    ident.add_argument("--axes", default="roll,pitch,yaw", help="axes to identify, one after the other")
+    ident.add_argument("--amplitude", type=_positive_float,
+                       help="doublet amplitude: deg/s (rates, default 10) or deg (attitude, default 3); small "
+                       "enough that the loop stays linear (the bundled vehicle saturates its 24 N near 14 deg/s)")
+    ident.add_argument("--out", type=Path, help="the parameter file to write (default identified-OUTPUT.toml)")
+    ident.add_argument("--min-vaf", type=_positive_float, default=0.9,
+                       help="refuse a fit whose variance accounted for on the check doublets is below this")
 
     des = sub.add_parser("design", help="print a parameter set's design (poles, pre-controller, checks)")
     des.add_argument("--params", default="paper")
@@ -446,17 +467,16 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         raise UsageError("--arm needs --engage (in attach mode the pilot arms)")
     if args.takeoff is not None and not args.arm:
         raise UsageError("--takeoff needs --engage --arm")
-    names = [a.strip() for a in args.axes.split(",") if a.strip()]
-    bad = [a for a in names if a not in ("roll", "pitch", "yaw")]
-    if bad or not names:
-        raise UsageError(f"--axes: unknown axis {', '.join(bad) or '(none)'}; use a subset of roll,pitch,yaw")
+    names = _axes(args.axes)
     pset = load_param_set(args.params or _DEFAULT_RUN_PARAMS[args.output or "rates"])
     output = args.output or pset.inner_loop.output or "rates"
     tilt = math.radians(args.max_tilt_deg)
     if not tilt < math.radians(80.0):
         raise UsageError("--max-tilt-deg must be < 80")
     ref_limit = min(tilt * 0.8, pset.inner_loop.tilt_limit_rad)
-    reference = build_reference(args.ref_deg, args.ref_file, args.ref_sine, ref_limit)
+    reference = build_reference(
+        getattr(args, "ref_deg", None), getattr(args, "ref_file", None), getattr(args, "ref_sine", []), ref_limit
+    )
     hold = args.hold_mode.upper() if args.hold_mode else None
     if args.rate is not None and not 1.0 <= args.rate <= 1000.0:
         raise UsageError("--rate must be in 1..1000 Hz")
@@ -478,6 +498,39 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         status_interval_s=args.status_interval,
     )
     return pset, config
+
+
+def _axes(text: str) -> list[str]:
+    names = [a.strip() for a in text.split(",") if a.strip()]
+    bad = [a for a in names if a not in ("roll", "pitch", "yaw")]
+    if bad or not names:
+        raise UsageError(f"--axes: unknown axis {', '.join(bad) or '(none)'}; use a subset of roll,pitch,yaw")
+    return names
+
+
+def _cmd_identify(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from offboard.service.identify import IdentifyConfig, run_identification
+    from offboard.service.run import serve
+
+    pset, run_cfg = _run_config(args)
+    if run_cfg.output not in ("rates", "attitude"):
+        raise UsageError("offboard identify flies --output rates or attitude (the loops under them)")
+    axes = tuple(("roll", "pitch", "yaw").index(a) for a in _axes(args.axes))
+    amp = args.amplitude if args.amplitude is not None else (10.0 if run_cfg.output == "rates" else 3.0)
+    if run_cfg.output == "attitude" and amp > math.degrees(pset.inner_loop.tilt_limit_rad):
+        raise UsageError(f"--amplitude {amp:g} deg exceeds the tilt limit")
+    if not 0.0 < args.min_vaf < 1.0:
+        raise UsageError("--min-vaf must be in (0, 1)")
+    cfg = IdentifyConfig(
+        run=replace(run_cfg, axes=(True, True, True)),
+        axes=axes,
+        amplitude=math.radians(amp),
+        out=args.out or Path(f"identified-{run_cfg.output}.toml"),
+        min_vaf=args.min_vaf,
+    )
+    return run_identification(pset, cfg, serve)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -507,6 +560,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_bench(args)
         if args.command == "run":
             return _cmd_run(args)
+        if args.command == "identify":
+            return _cmd_identify(args)
         return _cmd_design(args)
     except OffboardError as exc:
         print(f"offboard {args.command}: error: {exc}", file=sys.stderr)

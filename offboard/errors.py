@@ -22,6 +22,7 @@ it on one line and exits with the class's ``exit_code``; no traceback. Anything 
         ├── ArmError                   8  arming refused until the deadline
         ├── TakeoffError               9  take-off did not reach the altitude
         └── HandBackError             10  no hold mode could be confirmed
+    IdentificationError            11  the inner loop could not be identified well enough
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ __all__ = [
     "DivergedError",
     "EngageError",
     "HandBackError",
+    "IdentificationError",
     "LinkError",
     "LinkTimeoutError",
     "OffboardError",
@@ -106,3 +108,9 @@ class TakeoffError(EngageError):
 
 class HandBackError(EngageError):
     exit_code = 10
+
+
+class IdentificationError(OffboardError):
+    """An identification flight was cut short, or its fit is too poor to fly on."""
+
+    exit_code = 11

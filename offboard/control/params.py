@@ -9,7 +9,9 @@ A parameter file has these tables (see params/paper.toml for a commented example
 * ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles.
 * ``[limits]``     ``saturation`` per channel (N, N, N·m; 0 = none) and ``d_hat_bound_rad_s2``.
 * ``[scenario]``   the offline experiment (read by :mod:`offboard.experiments.scenario`).
+* ``[inner_loop]`` the autopilot's loops under ``rates`` / ``attitude`` output (:class:`InnerLoopConfig`).
 * ``[interpretation]`` free text: which reading of the paper the set uses, and why.
+* ``[identification]`` the record `offboard identify` leaves (fits, quality, date); not read.
 """
 
 from __future__ import annotations
@@ -228,7 +230,8 @@ def load_param_set(name_or_path: str | Path) -> ParamSet:
 
 def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSet:
     known = {
-        "name", "description", "vehicle", "controller", "design", "limits", "inner_loop", "scenario", "interpretation"
+        "name", "description", "vehicle", "controller", "design", "limits", "inner_loop", "scenario",
+        "interpretation", "identification",
     }
     unknown = set(raw) - known
     if unknown:

@@ -35,7 +35,7 @@ from offboard.control.model import Vec3
 from offboard.link.frames import quat_from_euler
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 from offboard.service.modes import OutputSetup
-from offboard.service.output import ATTITUDE_IGNORE, RATES_IGNORE
+from offboard.service.output import ATTITUDE_IGNORE, RATES_IGNORE, AttitudeOutput
 from offboard.service.reference import Reference
 from offboard.service.timing import SampleClock
 from offboard.service.vertical import VerticalLoop
@@ -48,6 +48,8 @@ LIFT_OFF_M = 0.3  # during a take-off, below this height above the start the con
 GIMBAL_LIMIT_RAD = math.radians(85.0)  # |pitch| beyond this: eq. (1) is ill-conditioned, refuse the sample
 Trip = Callable[[str], None]
 Send = Callable[[MAVLinkMessage], None]
+Excitation = Callable[[float], float | None]  # s since it started → the excited axis' setpoint, None = done
+ExcitationLog = list[tuple[int, float, float]]  # (time_boot_ms, setpoint sent, response measured)
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,6 +119,8 @@ class FlightLoop:
         self._needs_reset = True
         self._climb_to_m: float | None = None
         self._on_ground_below_m: float | None = None
+        self._excitation: tuple[int, Excitation, ExcitationLog, Callable[[], None]] | None = None
+        self._excite_ms: int | None = None
         self.last_sample_monotonic = -math.inf
 
     # -- supervisor's side ------------------------------------------------------------------
@@ -132,9 +136,18 @@ class FlightLoop:
     def release(self) -> None:
         """Stop flying the law (the vehicle left the mode, or we hand it back); state is reset."""
         self.in_control = False
+        self._excitation = None
         self._needs_reset = True
         self._last_u = None
         self.controller.reset()
+
+    def excite(self, axis: int, signal: Excitation, log: ExcitationLog, on_done: Callable[[], None]) -> None:
+        """Identification (``offboard identify``): instead of the law, fly ``signal`` on ``axis`` — a body rate
+        (rates output) or an angle offset from level / the held heading (attitude output), the other axes
+        held at zero rate / level — logging what was sent and what the vehicle did, until ``signal`` says
+        None; then the law holds the vehicle again (reset) and ``on_done`` is called."""
+        self._excitation = (axis, signal, log, on_done)
+        self._excite_ms = None
 
     def replace_controller(self, setup: OutputSetup, controller: AttitudeController) -> None:
         """A new design (the rate flown changed); only while not in control."""
@@ -203,6 +216,9 @@ class FlightLoop:
                 self._on_ground_below_m = None
         if self._needs_reset or self._engage_ms is None:
             self._engage(meas, t_ms, now_s)
+        if self._excitation is not None and kind != "early":
+            self._send_excitation(euler, body, now_s, t_ms)
+            return
         elif kind == "early":
             st.early += 1
             self._send_u(self._last_u or (0.0, 0.0, 0.0), euler, now_s, t_ms)
@@ -240,6 +256,40 @@ class FlightLoop:
         self.controller.reset()
         self.controller.engage(meas)
         self._needs_reset = False
+
+    def _send_excitation(self, euler: Vec3, body: Vec3, now_s: float, t_ms: int) -> None:
+        assert self._excitation is not None
+        axis, signal, log, on_done = self._excitation
+        if self._excite_ms is None:
+            self._excite_ms = t_ms
+        value = signal((t_ms - self._excite_ms) / 1000.0)
+        if value is None:
+            self._excitation = None
+            self._needs_reset = True  # the law takes over from here, bumplessly
+            on_done()
+            return
+        tgt = self._target()
+        thrust = self._thrust(euler, now_s)
+        if self.setup.name == "attitude":
+            sp = [0.0, 0.0, self._heading]
+            sp[axis] += value
+            lim = self.setup.encoder.tilt_limit_rad if isinstance(self.setup.encoder, AttitudeOutput) else 0.6
+            q = quat_from_euler(max(-lim, min(lim, sp[0])), max(-lim, min(lim, sp[1])), sp[2])
+            msg = mavlink.MAVLink_set_attitude_target_message(
+                t_ms & 0xFFFFFFFF, tgt[0], tgt[1], RATES_IGNORE, list(q), 0.0, 0.0, 0.0, thrust
+            )
+            y = euler[axis] if axis < 2 else math.remainder(euler[2] - self._heading, 2.0 * math.pi)
+        else:
+            lim = self.setup.u_limit[axis]
+            rates = [0.0, 0.0, 0.0]
+            rates[axis] = max(-lim, min(lim, value))
+            msg = mavlink.MAVLink_set_attitude_target_message(
+                t_ms & 0xFFFFFFFF, tgt[0], tgt[1], ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0], *rates, thrust
+            )
+            value, y = rates[axis], body[axis]
+        log.append((t_ms, value, y))
+        self._send(msg)
+        self.stats.answered += 1
 
     def _mask_axes(self, u: Vec3) -> Vec3:
         """Axes the law does not fly: rates → 0 rate; attitude → level / held heading; actuator → 0."""

@@ -17,14 +17,13 @@ import signal
 from offboard.control.params import ParamSet
 from offboard.service.supervisor import RunConfig, Supervisor
 
-__all__ = ["EXIT_DEADLINE_S", "run_service"]
+__all__ = ["EXIT_DEADLINE_S", "run_service", "serve"]
 
 log = logging.getLogger(__name__)
 EXIT_DEADLINE_S = 4.8
 
 
-async def _serve(pset: ParamSet, config: RunConfig) -> int:
-    sup = Supervisor(pset, config)
+async def _serve(sup: Supervisor) -> int:
     loop = asyncio.get_running_loop()
     task = asyncio.create_task(sup.run())
     stop = asyncio.Event()
@@ -57,6 +56,11 @@ async def _serve(pset: ParamSet, config: RunConfig) -> int:
                 await task
 
 
+def serve(sup: Supervisor) -> int:
+    """Run ``sup`` in its own event loop with the signals handled here; its exit code."""
+    return asyncio.run(_serve(sup))
+
+
 def run_service(pset: ParamSet, config: RunConfig) -> int:
     """Run until SIGINT/SIGTERM; the exit code (0 after a clean hand-back or if never in control)."""
-    return asyncio.run(_serve(pset, config))
+    return serve(Supervisor(pset, config))

@@ -28,6 +28,7 @@ import contextlib
 import logging
 import math
 import time
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 
 from offboard.control.controller import AttitudeController
@@ -39,6 +40,7 @@ from offboard.errors import (
     ConfigurationError,
     EngageError,
     HandBackError,
+    IdentificationError,
     LinkError,
     LinkTimeoutError,
     ParamRefusedError,
@@ -98,10 +100,15 @@ class RunConfig:
     status_interval_s: float = 5.0
 
 
+Mission = Callable[["Supervisor"], Awaitable[None]]
+
+
 class Supervisor:
-    def __init__(self, pset: ParamSet, config: RunConfig) -> None:
+    def __init__(self, pset: ParamSet, config: RunConfig, mission: Mission | None = None) -> None:
+        """``mission``: instead of flying until stopped, run it once in control, then hand back."""
         self.pset = pset
         self.config = config
+        self.mission = mission
         self.session = AutopilotSession(config.connect)
         self.spec: FlavourSpec | None = None
         self.loop: FlightLoop | None = None
@@ -144,10 +151,43 @@ class Supervisor:
             await self._measure_rate_and_carry_design()
             if self.config.engage:
                 await self._engage()
-            return await self._watch()
+            if self.mission is None:
+                return await self._watch()
+            return await self._run_mission(self.mission)
         finally:
             for u in unsub:
                 u()  # type: ignore[operator]
+
+    async def _run_mission(self, mission: Mission) -> int:
+        loop, s = self.loop, self.session
+        assert loop is not None and self.spec is not None
+        self.watching = True  # a stop request now ends the mission and hands back
+        if not loop.in_control:
+            print(f"waiting for the pilot to switch to {self.spec.external_mode}, armed", flush=True)
+            while not (s.mode == self.spec.external_mode and s.armed):
+                if self._stop.is_set():
+                    return 0
+                await asyncio.sleep(0.05)
+            self._take_control()
+        try:
+            await mission(self)
+        finally:
+            if loop.in_control:
+                await self._hand_back("done" if not self._stop.is_set() else "stop requested", automatic=False)
+        return 0
+
+    def mission_check(self) -> None:
+        """For a mission's waits: raise if the vehicle was handed back, left the mode, or a stop was asked."""
+        loop, s = self.loop, self.session
+        assert loop is not None and self.spec is not None
+        if self._stop.is_set():
+            raise IdentificationError("stopped before the end")
+        if self._trip_reason is not None:
+            raise IdentificationError(f"cut short: {self._trip_reason}")
+        if time.monotonic() - loop.last_sample_monotonic > self.config.stale_s:
+            raise IdentificationError("cut short: ATTITUDE stream stale")
+        if not (s.mode == self.spec.external_mode and s.armed):
+            raise IdentificationError(f"cut short: the vehicle is in {s.mode}")
 
     # -- 1. handshake -----------------------------------------------------------------------
     async def _handshake(self, unsub: list[object]) -> None:

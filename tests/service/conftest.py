@@ -36,8 +36,8 @@ _EXEC_WITH_SIGINT_IGNORED = (
 class Service:
     """A running `offboard run`; its output is collected line by line."""
 
-    def __init__(self, args: list[str], *, ignore_sigint: bool = False) -> None:
-        cmd = [sys.executable, "-m", "offboard.cli", "run", *args]
+    def __init__(self, args: list[str], *, ignore_sigint: bool = False, command: str = "run") -> None:
+        cmd = [sys.executable, "-m", "offboard.cli", command, *args]
         if ignore_sigint:  # as a shell's background job: SIGINT ignored, and that survives exec
             cmd = [sys.executable, "-c", _EXEC_WITH_SIGINT_IGNORED, *cmd]
         self.proc = subprocess.Popen(

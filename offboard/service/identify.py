@@ -1,0 +1,200 @@
+"""`offboard identify`: fly doublets on one axis at a time, fit the autopilot's inner loop, write a design.
+
+With the vehicle airborne (``--engage --arm --takeoff``, or attached when the pilot switches to
+OFFBOARD / GUIDED_NOGPS), each axis in turn gets doublets — ``+A`` then ``−A`` for the same time, so
+the attitude comes back — of 0.2–0.4 s with rests between, the other axes held at zero rate (rates
+output) or level / the held heading (attitude output); the law flies level between axes; then the
+vehicle is handed back to its hold mode. The first half of each axis' doublets is fitted, the second
+half checks the fit (:mod:`offboard.control.identify`): a fit whose variance accounted for on the check
+half is below ``min_vaf`` is refused. The result is a parameter file for `offboard run --params`:
+the base design with the identified ``[inner_loop]`` and an ``[identification]`` record, checked by
+the core's stability checks before it is written (atomically).
+
+Not yet used by the design: the identified delay (recorded; the next step of the identification issue
+puts it into the model), and per-axis ω_n / ζ (the attitude model takes one pair: the mean is flown).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+import math
+import os
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from offboard.control.identify import LoopFit, fit_first_order, fit_second_order
+from offboard.control.params import ParamSet, parse_param_set, resolve_param_path
+from offboard.errors import IdentificationError, UsageError
+from offboard.service.flight import Excitation, ExcitationLog
+from offboard.service.supervisor import RunConfig, Supervisor
+
+__all__ = ["IdentifyConfig", "doublets", "run_identification"]
+
+AXES = ("roll", "pitch", "yaw")
+DOUBLET_S = (0.3, 0.2, 0.4, 0.25, 0.35, 0.3)  # the first three are fitted, the last three check
+REST_S = 1.0
+LEAD_S = 0.5
+
+
+@dataclass(frozen=True, kw_only=True)
+class IdentifyConfig:
+    run: RunConfig
+    axes: tuple[int, ...] = (0, 1, 2)
+    amplitude: float = math.radians(10.0)  # rates: rad/s; attitude: rad
+    out: Path = Path("identified.toml")
+    min_vaf: float = 0.9
+
+
+def doublets(amplitude: float) -> tuple[Excitation, float, float]:
+    """(signal, split_s, duration_s): the doublet train of one axis; ``split_s`` starts the check half."""
+    edges: list[tuple[float, float, float]] = []  # (start, half-length, amplitude)
+    t = LEAD_S
+    split = 0.0
+    for i, d in enumerate(DOUBLET_S):
+        if i == len(DOUBLET_S) // 2:
+            split = t - REST_S / 2
+        edges.append((t, d, amplitude))
+        t += 2 * d + REST_S
+    total = t
+
+    def signal(s: float) -> float | None:
+        if s >= total:
+            return None
+        for start, d, a in edges:
+            if start <= s < start + d:
+                return a
+            if start + d <= s < start + 2 * d:
+                return -a
+        return 0.0
+
+    return signal, split, total
+
+
+async def _excite(sup: Supervisor, cfg: IdentifyConfig, logs: dict[int, tuple[ExcitationLog, float]]) -> None:
+    loop = sup.loop
+    assert loop is not None
+    unit = "deg/s" if cfg.run.output == "rates" else "deg"
+    for axis in cfg.axes:
+        signal, split, total = doublets(cfg.amplitude)
+        log: ExcitationLog = []
+        done = asyncio.Event()
+        loop.excite(axis, signal, log, done.set)
+        amp = math.degrees(cfg.amplitude)
+        print(f"identifying {AXES[axis]}: doublets of ±{amp:g} {unit}, {total:.1f} s", flush=True)
+        deadline = time.monotonic() + total + 5.0
+        while not done.is_set():
+            sup.mission_check()
+            if time.monotonic() > deadline:
+                raise IdentificationError(f"{AXES[axis]}: the excitation did not finish (is ATTITUDE streaming?)")
+            await asyncio.sleep(0.05)
+        if not log:
+            raise IdentificationError(f"{AXES[axis]}: nothing was logged")
+        logs[axis] = (log, log[0][0] / 1000.0 + split)
+        t_end = time.monotonic() + REST_S  # the law holds the vehicle level before the next axis
+        while time.monotonic() < t_end:
+            sup.mission_check()
+            await asyncio.sleep(0.05)
+
+
+def _fit(output: str, log: ExcitationLog, split_s: float) -> LoopFit:
+    t = [row[0] / 1000.0 for row in log]
+    keep = [0] + [i for i in range(1, len(t)) if t[i] > t[i - 1]]  # one row per time_boot_ms
+    ts, u, y = [t[i] for i in keep], [log[i][1] for i in keep], [log[i][2] for i in keep]
+    fit = fit_first_order if output == "rates" else fit_second_order
+    return fit(ts, u, y, split_s=split_s)
+
+
+def _describe(axis: int, f: LoopFit) -> str:
+    model = (f"tau {f.tau_s * 1000:.1f} ms" if f.order == 1
+             else f"omega_n {f.omega_n_rad_s:.2f} rad/s, zeta {f.zeta:.2f}")
+    return (f"{AXES[axis]:<6}{model}, gain {f.gain:.3f}, delay {f.delay_s * 1000:.0f} ms; "
+            f"VAF fit {f.vaf_fit:.3f}, check {f.vaf_check:.3f} ({f.samples} samples)")
+
+
+def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: float, flavour: str,
+                out: Path) -> dict[str, Any]:
+    """The base design's TOML with the identified inner loop and the record of the fits (validated)."""
+    src = resolve_param_path(base.name) if base.path is None else base.path
+    raw: dict[str, Any] = tomllib.loads(src.read_text(encoding="utf-8"))
+    inner = dict(raw.get("inner_loop", {}))
+    inner["output"] = output
+    if output == "rates":
+        tau = list(base.inner_loop.tau_s)
+        for axis, f in fits.items():
+            tau[axis] = round(f.tau_s, 5)
+        inner["tau_s"] = tau
+    else:
+        inner.pop("att_gain", None)
+        inner["omega_n_rad_s"] = round(sum(f.omega_n_rad_s for f in fits.values()) / len(fits), 4)
+        inner["zeta"] = round(sum(f.zeta for f in fits.values()) / len(fits), 4)
+    raw["inner_loop"] = inner
+    raw["name"] = out.stem
+    raw["description"] = f"{base.name} on the {output} loop identified on a {flavour} vehicle at {rate_hz:.0f} Hz"
+    record: dict[str, Any] = {
+        "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        "autopilot": flavour,
+        "output": output,
+        "attitude_rate_hz": round(rate_hz, 2),
+    }
+    for axis, f in fits.items():
+        entry = {"gain": round(f.gain, 4), "delay_s": round(f.delay_s, 4), "vaf_fit": round(f.vaf_fit, 4),
+                 "vaf_check": round(f.vaf_check, 4), "samples": f.samples}
+        if f.order == 1:
+            entry["tau_s"] = round(f.tau_s, 5)
+        else:
+            entry |= {"omega_n_rad_s": round(f.omega_n_rad_s, 4), "zeta": round(f.zeta, 4)}
+        record[AXES[axis]] = entry
+    raw["identification"] = record
+    parse_param_set(raw, out)  # the core's checks: a design that cannot fly is not written
+    return raw
+
+
+def _write_atomically(path: Path, data: dict[str, Any]) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    try:
+        with tmp.open("wb") as f:
+            tomli_w.dump(data, f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: {exc.strerror}") from None
+
+
+def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Supervisor], int]) -> int:
+    """Fly the excitation (through ``serve``, the process's signal-handling runner), fit, write the file."""
+    if cfg.run.output not in ("rates", "attitude"):
+        raise UsageError("offboard identify flies --output rates or attitude (the loops under them)")
+    logs: dict[int, tuple[ExcitationLog, float]] = {}
+
+    async def mission(sup: Supervisor) -> None:
+        await _excite(sup, cfg, logs)
+
+    sup = Supervisor(pset, cfg.run, mission=mission)
+    code = serve(sup)
+    if code != 0 or len(logs) != len(cfg.axes):
+        raise IdentificationError("stopped before every axis was flown: nothing written")
+    fits = {axis: _fit(cfg.run.output, log, split) for axis, (log, split) in logs.items()}
+    for axis, f in fits.items():
+        print(_describe(axis, f), flush=True)
+        if abs(f.gain - 1.0) > 0.1:
+            print(f"{AXES[axis]}: gain {f.gain:.2f} is not 1: the loop may be saturating or the setpoint "
+                  "clamped — a smaller --amplitude keeps it linear", flush=True)
+    poor = [AXES[a] for a, f in fits.items() if not f.acceptable(cfg.min_vaf)]
+    if poor:
+        raise IdentificationError(
+            f"fit too poor on {', '.join(poor)} (VAF on the check doublets < {cfg.min_vaf:g}): nothing written; "
+            "fly calmer air, a larger --amplitude, or check the output mode"
+        )
+    assert sup.spec is not None and sup.measured_rate_hz is not None
+    data = design_file(pset, cfg.run.output, fits, sup.measured_rate_hz, sup.spec.name, cfg.out)
+    _write_atomically(cfg.out, data)
+    print(f"wrote {cfg.out}: fly it with offboard run --params {cfg.out} --output {cfg.run.output}", flush=True)
+    return 0

@@ -1,0 +1,93 @@
+"""`offboard identify` against sim-bridge in real time: the fitted inner loop is the one the bridge flies
+(checked against scipy's step response of its PI rate loop), the file it writes flies, a poor fit is refused."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from offboard.control.params import load_param_set
+from tests.service.conftest import Service, Vehicle
+
+SIM_RATE_I = 10.0  # the bridge's default
+
+
+def set_bridge_param(v: Vehicle, name: str, value: float) -> None:
+    v.gcs.param_set_send(name, value)
+    assert v.recv("PARAM_VALUE", 3.0, lambda p: p.param_id == name and p.param_value == pytest.approx(value))
+
+
+def pi_loop_time_constant(p: float, i: float) -> float:
+    """63 % rise time of the bridge's rate loop ω/ω_sp = (P s + I)/(s² + P s + I), from scipy."""
+    t = np.linspace(0.0, 1.0, 20001)
+    _, y = signal.step(signal.lti([p, i], [1.0, p, i]), T=t)
+    return float(t[np.argmax(y >= 1.0 - math.exp(-1.0))])
+
+
+def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_flies(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
+) -> None:
+    v = vehicle("--flavour", "px4")
+    set_bridge_param(v, "SIM_RATE_P", 30.0)  # not the default: the fit must find it, not assume it
+    out = tmp_path / "ours.toml"
+    # 5°/s keeps the loop linear: 30 × 0.087 rad/s = 2.6 rad/s² < the 3.84 rad/s² roll authority
+    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure",
+                     "--axes", "roll", "--amplitude", "5", "--out", str(out)], command="identify")
+    try:
+        assert ident.wait(90) == 0, ident.output
+    finally:
+        ident.kill()
+    assert "handed back: the vehicle is in LOITER, armed" in ident.output
+    raw = tomllib.loads(out.read_text())
+    fit = raw["identification"]["roll"]
+    expected = pi_loop_time_constant(30.0, SIM_RATE_I)
+    assert fit["tau_s"] == pytest.approx(expected, rel=0.12), (fit, expected)
+    assert fit["vaf_check"] >= 0.97 and fit["gain"] == pytest.approx(1.0, abs=0.08)
+    assert raw["inner_loop"]["tau_s"][0] == fit["tau_s"]
+    pset = load_param_set(out)  # the core's checks pass
+    assert pset.inner_loop.tau_s[0] == pytest.approx(fit["tau_s"])
+    v.wait_mode("LOITER")
+    # and `offboard run` flies it: pilot switches back to OFFBOARD, the service attaches and holds level
+    s = service("--connect", v.url, "--params", str(out), "--configure")
+    s.wait_for(r"ATTITUDE at", 10)
+    assert v.command(176, 1, 6, 0) == 0  # MAV_CMD_DO_SET_MODE OFFBOARD
+    s.wait_for(r"in control", 5)
+    roll = [math.degrees(m.roll) for m in v.attitudes(2.0) if m.get_type() == "ATTITUDE"]
+    assert roll and max(abs(r) for r in roll) < 2.0
+
+
+def test_identify_the_attitude_loop_second_order(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
+    v = vehicle("--flavour", "px4")
+    out = tmp_path / "att.toml"
+    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure", "--output", "attitude",
+                     "--axes", "pitch", "--out", str(out)], command="identify")
+    try:
+        assert ident.wait(90) == 0, ident.output
+    finally:
+        ident.kill()
+    fit = tomllib.loads(out.read_text())["identification"]["pitch"]
+    # the bridge: P attitude loop (SIM_ATT_P 6) over the PI rate loop; as second order roughly
+    # omega_n² = K_a/tau, 2 zeta omega_n = 1/tau with tau = 0.05 s: 11 rad/s, 0.91
+    assert 8.0 < fit["omega_n_rad_s"] < 14.0 and 0.6 < fit["zeta"] < 1.3, fit
+    assert fit["vaf_check"] >= 0.95
+
+
+def test_a_poor_fit_is_refused_and_nothing_is_written(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
+    v = vehicle("--flavour", "px4")
+    set_bridge_param(v, "SIM_NOISE_RATE", 40.0)  # a gyro drowning the response (deg/s, 1 sigma)
+    out = tmp_path / "noisy.toml"
+    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure",
+                     "--axes", "yaw", "--amplitude", "4", "--out", str(out), "--max-rate-deg-s", "2000"],
+                    command="identify")
+    try:
+        assert ident.wait(90) == 11, ident.output
+    finally:
+        ident.kill()
+    assert "fit too poor on yaw" in ident.output and "nothing written" in ident.output
+    assert not out.exists()
