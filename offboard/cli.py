@@ -43,6 +43,13 @@ def _finite_float(text: str) -> float:
     return x
 
 
+def _nonnegative_float(text: str) -> float:
+    x = _finite_float(text)
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text!r}")
+    return x
+
+
 def _saturation(text: str) -> float:
     x = _finite_float(text)
     if x < 0:
@@ -75,6 +82,10 @@ def _add_experiment_args(p: argparse.ArgumentParser, plot_dir: str) -> None:
     p.add_argument("--initial-deg", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"))
     p.add_argument("--initial-rate-deg-s", type=_finite_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"))
     p.add_argument("--duration", type=_positive_float, help="simulated seconds (default 20)")
+    p.add_argument("--noise-att-deg", type=_nonnegative_float, help="measured Euler-angle noise, deg (1 sigma)")
+    p.add_argument("--noise-rate-deg-s", type=_nonnegative_float, help="measured body-rate noise, deg/s (1 sigma)")
+    p.add_argument("--sensor-delay-s", type=_nonnegative_float, help="measurement latency, s (whole samples)")
+    p.add_argument("--noise-seed", type=_positive_int, help="seed of the measurement noise (runs are reproducible)")
     p.add_argument("--variants", default="ndo,no_ndo,full_info", help="comma-separated subset")
     p.add_argument("--plot-dir", type=Path, default=Path(plot_dir), help="where the PNGs go")
     p.add_argument("--no-plots", action="store_true", help="do not write figures")
@@ -219,6 +230,10 @@ def _scenario_from_args(args: argparse.Namespace) -> tuple[Any, Any]:
         "disturbance_scale": args.disturbance_scale,
         "duration_s": args.duration,
         "substeps": getattr(args, "substeps", None),
+        "noise_att_deg": args.noise_att_deg,
+        "noise_rate_deg_s": args.noise_rate_deg_s,
+        "sensor_delay_s": args.sensor_delay_s,
+        "noise_seed": args.noise_seed,
     }
     if getattr(args, "no_omega_r_feedback", False):
         changes["omega_r_feedback"] = False

@@ -147,6 +147,10 @@ def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str, mode: Output
         ("SIM_INIT_PITCH", deg[1]),
         ("SIM_INIT_YAW", deg[2]),
         ("SIM_ARM_TILT", 90.0),  # the experiment starts tilted on purpose
+        ("SIM_NOISE_ATT", scenario.noise_att_deg),  # what the estimator reports (drawn per plant step)
+        ("SIM_NOISE_RATE", scenario.noise_rate_deg_s),
+        ("SIM_DELAY_S", scenario.sensor_delay_s),
+        ("SIM_SEED", scenario.noise_seed),
     ]
     if mode.name != "actuator":
         params.append(("SIM_RATE_MAX", RATE_LIMIT_RAD_S))

@@ -16,12 +16,13 @@ import numpy.typing as npt
 
 from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput, DisturbanceSource
 from offboard.control.design import ControllerDesign
-from offboard.control.kinematics import largest_angle_rad
+from offboard.control.kinematics import euler_rates_from_body_rates, largest_angle_rad
 from offboard.control.model import TorqueModel, Vec3
 from offboard.control.params import ParamSet
 from offboard.experiments.scenario import Scenario
 from sim_bridge.disturbance import Profile, to_angular_acceleration
 from sim_bridge.dynamics import QuadrotorPlant
+from sim_bridge.sensors import AttitudeSensor
 
 __all__ = ["VARIANTS", "Trace", "TraceRecorder", "run_variant"]
 
@@ -101,6 +102,16 @@ class TraceRecorder:
         )
 
 
+def _measured(sensor: AttitudeSensor, euler: Vec3, euler_rate: Vec3, omega_r: float) -> AttitudeMeasurement:
+    sensor.sample(euler, euler_rate)
+    e, body = sensor.report()
+    try:
+        rates = euler_rates_from_body_rates(e, body)
+    except ValueError:
+        rates = (math.nan, math.nan, math.nan)  # gimbal lock: the controller refuses the sample
+    return AttitudeMeasurement(e, rates, omega_r)
+
+
 def run_variant(
     pset: ParamSet,
     scenario: Scenario,
@@ -137,6 +148,11 @@ def run_variant(
     reason: str | None = None
     known = source == "known"
     report_every = max(1, n // 100)
+    sensor = None
+    if scenario.noise_att_deg > 0 or scenario.noise_rate_deg_s > 0 or scenario.sensor_delay_s > 0:
+        sensor = AttitudeSensor(
+            scenario.noise_att_deg, scenario.noise_rate_deg_s, round(scenario.sensor_delay_s / ts), scenario.noise_seed
+        )
     if pset.bumpless_start:
         s0 = plant.state
         controller.engage(AttitudeMeasurement((s0[6], s0[7], s0[8]), (s0[9], s0[10], s0[11])))
@@ -155,7 +171,10 @@ def run_variant(
         d_acc = plant.disturbance_accel(t) if known else None
         omega_r = plant.omega_r_rad_s if scenario.omega_r_feedback else 0.0
         meas = AttitudeMeasurement(ang, rate, omega_r)
-        out = controller.step(meas, (0.0, 0.0, 0.0), d_acc)
+        if sensor is None:
+            out = controller.step(meas, (0.0, 0.0, 0.0), d_acc)
+        else:  # the controller sees what an estimator and a gyro report; the trace keeps the truth
+            out = controller.step(_measured(sensor, ang, rate, omega_r), (0.0, 0.0, 0.0), d_acc)
         tilt = math.cos(ang[0]) * math.cos(ang[1])
         u1 = min(weight / tilt, 2.0 * weight) if tilt > 0.05 else 2.0 * weight
         recorder.record(k, meas, out)

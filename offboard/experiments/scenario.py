@@ -52,8 +52,19 @@ class Scenario:
     substeps: int = 2
     divergence_deg: float = 90.0
     omega_r_feedback: bool = True  # the controller sees the plant's Ω_r (False: as over MAVLink, Ω_r = 0)
+    # what the controller measures (sim_bridge.sensors, as the bridge's SIM_NOISE_* / SIM_DELAY_S):
+    noise_att_deg: float = 0.0  # white noise on the Euler angles, 1 sigma
+    noise_rate_deg_s: float = 0.0  # white noise on the body rates (gyro), 1 sigma
+    sensor_delay_s: float = 0.0  # latency of the measurement, whole samples
+    noise_seed: int = 1
 
     def __post_init__(self) -> None:
+        for name in ("noise_att_deg", "noise_rate_deg_s", "sensor_delay_s"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v >= 0):
+                raise ParameterError(f"{name} must be a finite number >= 0, got {v!r}")
+        if self.sensor_delay_s > 0.5:
+            raise ParameterError(f"sensor delay must be <= 0.5 s, got {self.sensor_delay_s!r}")
         if not (math.isfinite(self.ts_s) and self.ts_s > 0):
             raise ParameterError(f"sampling time must be > 0 s, got {self.ts_s!r}")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
@@ -105,6 +116,10 @@ class Scenario:
             "substeps",
             "divergence_deg",
             "omega_r_feedback",
+            "noise_att_deg",
+            "noise_rate_deg_s",
+            "sensor_delay_s",
+            "noise_seed",
         ):
             if key in data:
                 kw[key] = data.pop(key)
@@ -150,4 +165,10 @@ class Scenario:
             "d_hat_bound_rad_s2": lim(self.d_hat_bound_rad_s2),
             "substeps": self.substeps,
             "omega_r_feedback": self.omega_r_feedback,
+            "sensor": {
+                "noise_att_deg": self.noise_att_deg,
+                "noise_rate_deg_s": self.noise_rate_deg_s,
+                "delay_s": self.sensor_delay_s,
+                "seed": self.noise_seed,
+            },
         }

@@ -1,0 +1,64 @@
+"""Measurement noise and latency in the offline experiment: seeded, reproducible, seen by the controller
+only (the trace is the true attitude), and the command line takes them."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from offboard.control.params import load_param_set
+from offboard.errors import OffboardError
+from offboard.experiments.runner import run_variant
+from offboard.experiments.scenario import Scenario
+
+
+def scenario(**kw: float) -> Scenario:
+    pset = load_param_set("flyable")
+    return Scenario.from_param_set(pset).with_overrides(ts_s=0.01, duration_s=10.0, **kw)
+
+
+def peak_roll_deg(**kw: float) -> float:
+    tr = run_variant(load_param_set("flyable"), scenario(**kw), "ndo")
+    t = tr.t_s
+    return float(np.abs(np.degrees(tr.euler_rad[(t >= 8.0), 0])).max())
+
+
+def test_noise_is_seeded_and_changes_what_the_controller_does() -> None:
+    clean = peak_roll_deg()
+    a = peak_roll_deg(noise_att_deg=0.1, noise_rate_deg_s=2.0, noise_seed=3)
+    b = peak_roll_deg(noise_att_deg=0.1, noise_rate_deg_s=2.0, noise_seed=3)
+    c = peak_roll_deg(noise_att_deg=0.1, noise_rate_deg_s=2.0, noise_seed=4)
+    assert a == b
+    assert a not in (c, clean)
+
+
+def test_the_trace_is_the_true_attitude_not_the_noisy_measurement() -> None:
+    tr = run_variant(load_param_set("flyable"), scenario(noise_att_deg=1.0), "no_ndo")
+    steps = np.diff(np.degrees(tr.euler_rad[:, 0]))
+    assert np.std(steps[200:]) < 0.05  # 1° of white measurement noise would make this ≈ 1.4°
+
+
+def test_latency_in_whole_samples_is_applied() -> None:
+    assert peak_roll_deg(sensor_delay_s=0.03) != peak_roll_deg()
+
+
+@pytest.mark.parametrize("bad", [{"noise_att_deg": -1.0}, {"sensor_delay_s": 2.0}, {"noise_rate_deg_s": float("nan")}])
+def test_bad_levels_are_refused(bad: dict[str, float]) -> None:
+    with pytest.raises(OffboardError):
+        scenario(**bad)
+
+
+def test_simulate_takes_noise_from_the_command_line() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "offboard.cli", "simulate", "--params", "flyable", "--ts", "0.01", "--duration", "3",
+         "--variants", "ndo", "--no-plots", "--json", "--noise-att-deg", "0.1", "--noise-rate-deg-s", "2",
+         "--sensor-delay-s", "0.02", "--noise-seed", "5"],
+        capture_output=True, text=True, timeout=120, check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    sensor = json.loads(out.stdout)["interpretation"]["scenario"]["sensor"]
+    assert sensor == {"noise_att_deg": 0.1, "noise_rate_deg_s": 2.0, "delay_s": 0.02, "seed": 5}
