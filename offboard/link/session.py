@@ -24,7 +24,6 @@ import asyncio
 import contextlib
 import logging
 import math
-import time
 from collections.abc import Callable
 from typing import Any
 
@@ -80,7 +79,6 @@ class AutopilotSession:
         self._discover = target is None
         self.target: tuple[int, int] = target if target is not None else (0, 0)
         self.heartbeat: MAVLinkMessage | None = None
-        self.heartbeat_monotonic = -math.inf
         self.statustexts: list[str] = []  # the last 20
         self.statustext_count = 0
         self._heartbeat_event = asyncio.Event()
@@ -254,7 +252,6 @@ class AutopilotSession:
             return
         if mtype == "HEARTBEAT":
             self.heartbeat = msg
-            self.heartbeat_monotonic = time.monotonic()
             self._heartbeat_event.set()
         elif mtype == "STATUSTEXT":
             text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", "replace")
