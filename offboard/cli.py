@@ -18,7 +18,8 @@ __all__ = ["main"]
 
 # Exit codes: 0 done; 1 a bug (a traceback: please report it); otherwise the exit_code of the
 # error's class in offboard.errors (2 usage, 3 diverged, 4 link, 5 refused, 6 unsafe configuration,
-# 7 not engaged, 8 not armed, 9 take-off failed, 10 hand-back not confirmed); 130 interrupted.
+# 7 not engaged, 8 not armed, 9 take-off failed, 10 hand-back not confirmed, 11 identification
+# refused); 130 interrupted.
 EXIT_OK = 0
 EXIT_DIVERGED = DivergedError.exit_code
 
