@@ -570,11 +570,16 @@ def _cmd_design(args: argparse.Namespace) -> int:
     model = output_setup(output, pset.inner_loop, design.ts_s, vehicle=pset.controller_vehicle).model
     summary = design.summary()
     n_max = 30
-    margins = {src: delay_margin(design, model, source=src, n_max=n_max) for src in ("ndo", "none")}
+    predicted = pset.inner_loop.delay_samples(design.ts_s) if output != "actuator" else 0
+    margins = {
+        src: delay_margin(design, model, source=src, n_max=n_max, predicted_samples=predicted)
+        for src in ("ndo", "none")
+    }
     summary["delay_margin"] = {
         "output": output,
         "note": f"largest command delay (samples) from which the loop on its own model still returns to rest; "
-        f"{n_max} means at least {n_max}",
+        f"{n_max} means at least {n_max}; the predictor assumes predicted_samples ([inner_loop] delay_s)",
+        "predicted_samples": predicted,
         "samples": {"ndo": margins["ndo"], "no_ndo": margins["none"]},
         "seconds": {k: (None if v is None else round(v * design.ts_s, 6)) for k, v in
                     (("ndo", margins["ndo"]), ("no_ndo", margins["none"]))},

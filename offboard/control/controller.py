@@ -12,6 +12,7 @@ u(k−1) at sample k (see :mod:`offboard.control.ndo`).
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
@@ -67,11 +68,13 @@ class AttitudeController:
 
     __slots__ = (
         "_b0",
+        "_delay",
         "_design",
         "_g",
         "_hold_zero",
         "_model",
         "_ndo",
+        "_pending",
         "_pre",
         "_rho",
         "_source",
@@ -87,7 +90,10 @@ class AttitudeController:
         u_limit: Vec3 = _INF3,
         d_hat_bound_rad_s2: Vec3 = _INF3,
         disturbance: DisturbanceSource = "ndo",
+        delay_samples: int = 0,
     ) -> None:
+        """``delay_samples`` n > 0: the command reaches the loop below n samples late (link + autopilot);
+        the law then acts on the state predicted n samples ahead (a predictor, see :meth:`step`)."""
         if abs(design.ts_s - model.ts_s) > 1e-12 * design.ts_s:
             raise DesignError(
                 f"design is stated at T = {design.ts_s} s but the model at {model.ts_s} s; "
@@ -97,6 +103,10 @@ class AttitudeController:
             raise ParameterError(f"saturation limits must be > 0 (inf for none), got {u_limit!r}")
         if disturbance not in ("ndo", "none", "known"):
             raise ParameterError(f"disturbance source must be ndo, none or known, got {disturbance!r}")
+        if isinstance(delay_samples, bool) or not isinstance(delay_samples, int) or not 0 <= delay_samples <= 100:
+            raise ParameterError(f"delay must be 0..100 whole samples, got {delay_samples!r}")
+        self._delay = delay_samples
+        self._pending: deque[Vec3] = deque([(0.0, 0.0, 0.0)] * delay_samples)
         ts = design.ts_s
         self._design = design
         self._model = model
@@ -127,10 +137,15 @@ class AttitudeController:
     def observer(self) -> DisturbanceObserver:
         return self._ndo
 
+    @property
+    def delay_samples(self) -> int:
+        return self._delay
+
     def reset(self) -> None:
-        """Zero the integrator, the pre-controller lag and the disturbance estimate."""
+        """Zero the integrator, the pre-controller lag, the disturbance estimate and the pending commands."""
         self._ndo.reset()
         self._pre.reset()
+        self._pending = deque([(0.0, 0.0, 0.0)] * self._delay)
 
     def engage(self, meas: AttitudeMeasurement) -> None:
         """Bumpless start from the measured attitude (docs/paper-decisions.md, D7).
@@ -164,6 +179,7 @@ class AttitudeController:
             reference_rad[2] + ((ang[2] - reference_rad[2] + math.pi) % _TWO_PI - math.pi),
         )
         x2 = (x1[0] + ts * rate[0], x1[1] + ts * rate[1], x1[2] + ts * rate[2])  # eq. (12)
+        ang_wrapped = x1
         error = (reference_rad[0] - x1[0], reference_rad[1] - x1[1], reference_rad[2] - x1[2])
         if not all(math.isfinite(x) for x in (*x2, meas.omega_r_rad_s, *reference_rad)):
             return self._invalid(error)
@@ -181,6 +197,21 @@ class AttitudeController:
             d_hat = (0.0, 0.0, 0.0)
 
         f = self._model.f(x1, x2, meas.omega_r_rad_s)
+        f_meas = f
+        if self._delay:
+            # Predictor: the command computed now acts n samples from now, so the law (24) and the
+            # pre-controller act on Ξ(k+n), Ξ(k+n+1), propagated from the measurement through the
+            # model with the n commands already on their way (and d̂); the NDO keeps comparing the
+            # measurement with the command that is acting now (queued n samples ago).
+            g0 = self._g
+            for u_old in self._pending:
+                x1, x2 = x2, (
+                    f[0] + g0[0] * u_old[0] + d_hat[0],
+                    f[1] + g0[1] * u_old[1] + d_hat[1],
+                    f[2] + g0[2] * u_old[2] + d_hat[2],
+                )
+                f = self._model.f(x1, x2, meas.omega_r_rad_s)
+            error = (reference_rad[0] - x1[0], reference_rad[1] - x1[1], reference_rad[2] - x1[2])
         v = self._pre.output(error)
         r1, r2, r3 = self._rho
         b0 = self._b0
@@ -211,7 +242,14 @@ class AttitudeController:
         if not all(math.isfinite(x) for x in u_dem):
             return self._invalid(error)
         u_applied = (u[0], u[1], u[2])
-        self._ndo.record(f, g, u_applied)
+        if self._delay:
+            self._pending.append(u_applied)
+            self._ndo.record(f_meas, g, self._pending.popleft())  # what acts on the vehicle now
+            measured_error = (reference_rad[0] - ang_wrapped[0], reference_rad[1] - ang_wrapped[1],
+                              reference_rad[2] - ang_wrapped[2])
+        else:
+            self._ndo.record(f, g, u_applied)
+            measured_error = error
         self._pre.advance(error, (hold[0], hold[1], hold[2]))
         return ControlOutput(
             u_applied,
@@ -219,7 +257,7 @@ class AttitudeController:
             v,
             d_hat,
             (sat[0], sat[1], sat[2]),
-            error,
+            measured_error,
             True,
         )
 

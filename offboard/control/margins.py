@@ -27,10 +27,17 @@ START_RAD = 0.1
 
 
 def decays_with_delay(
-    design: ControllerDesign, model: PlantModel, delay_samples: int, *, source: Source = "ndo", samples: int = 4000
+    design: ControllerDesign,
+    model: PlantModel,
+    delay_samples: int,
+    *,
+    source: Source = "ndo",
+    samples: int = 4000,
+    predicted_samples: int = 0,
 ) -> bool:
-    """True if the loop with the command applied ``delay_samples`` late returns to rest from 0.1 rad."""
-    ctl = AttitudeController(design, model, disturbance=source)
+    """True if the loop with the command applied ``delay_samples`` late returns to rest from 0.1 rad;
+    ``predicted_samples``: the delay the controller's predictor assumes (0: none)."""
+    ctl = AttitudeController(design, model, disturbance=source, delay_samples=predicted_samples)
     ts = design.ts_s
     x1: Vec3 = (START_RAD, START_RAD, START_RAD)  # Ξ(k)
     x2: Vec3 = x1  # Ξ(k+1): at rest
@@ -57,12 +64,19 @@ def decays_with_delay(
 
 
 def delay_margin(
-    design: ControllerDesign, model: PlantModel, *, source: Source = "ndo", n_max: int = 30, samples: int = 4000
+    design: ControllerDesign,
+    model: PlantModel,
+    *,
+    source: Source = "ndo",
+    n_max: int = 30,
+    samples: int = 4000,
+    predicted_samples: int = 0,
 ) -> int | None:
-    """The largest n ≤ ``n_max`` such that delays 0..n all decay; None if even no delay does not."""
+    """The largest n ≤ ``n_max`` such that actual delays from ``predicted_samples`` up to n all decay (with the
+    predictor assuming ``predicted_samples``); None if even the assumed delay does not."""
     margin: int | None = None
-    for n in range(n_max + 1):
-        if not decays_with_delay(design, model, n, source=source, samples=samples):
+    for n in range(predicted_samples, n_max + 1):
+        if not decays_with_delay(design, model, n, source=source, samples=samples, predicted_samples=predicted_samples):
             break
         margin = n
     return margin

@@ -103,6 +103,11 @@ class InnerLoopConfig:
     zeta: float = _ZETA
     rate_limit_rad_s: float = _RATE_LIMIT
     tilt_limit_rad: float = _TILT_LIMIT
+    delay_s: float = 0.0  # from our command to the loop below acting on it: the predictor's delay
+
+    def delay_samples(self, ts_s: float) -> int:
+        """The delay in whole samples at sampling time ``ts_s`` (what the controller's predictor assumes)."""
+        return round(self.delay_s / ts_s)
 
     @classmethod
     def from_tau_and_gain(cls, tau_s: float, att_gain: float, **kw: Any) -> InnerLoopConfig:
@@ -137,6 +142,9 @@ class InnerLoopConfig:
         tilt_deg = _positive(t, "tilt_limit_deg", data.pop("tilt_limit_deg", math.degrees(_TILT_LIMIT)))
         if tilt_deg >= 80.0:
             raise ParameterError(f"{t}.tilt_limit_deg must be < 80, got {tilt_deg!r}")
+        delay = data.pop("delay_s", 0.0)
+        if isinstance(delay, bool) or not isinstance(delay, int | float) or not 0.0 <= delay <= 0.5:
+            raise ParameterError(f"{t}.delay_s must be in [0, 0.5] s, got {delay!r}")
         if data:
             raise ParameterError(f"{t}: unknown key(s) {', '.join(sorted(data))}")
         return cls(
@@ -146,6 +154,7 @@ class InnerLoopConfig:
             zeta=zeta_f,
             rate_limit_rad_s=rate_lim,
             tilt_limit_rad=math.radians(tilt_deg),
+            delay_s=float(delay),
         )
 
 

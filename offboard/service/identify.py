@@ -10,8 +10,9 @@ half is below ``min_vaf`` is refused. The result is a parameter file for `offboa
 the base design with the identified ``[inner_loop]`` and an ``[identification]`` record, checked by
 the core's stability checks before it is written (atomically).
 
-Not yet used by the design: the identified delay (recorded; the next step of the identification issue
-puts it into the model), and per-axis ω_n / ζ (the attitude model takes one pair: the mean is flown).
+The identified delay (mean over the axes) becomes ``[inner_loop] delay_s``: the controller's predictor
+acts on the state that delay ahead (:class:`~offboard.control.controller.AttitudeController`). Per-axis
+ω_n / ζ are recorded, but the attitude model takes one pair: the mean is flown.
 """
 
 from __future__ import annotations
@@ -134,6 +135,7 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
         inner.pop("att_gain", None)
         inner["omega_n_rad_s"] = round(sum(f.omega_n_rad_s for f in fits.values()) / len(fits), 4)
         inner["zeta"] = round(sum(f.zeta for f in fits.values()) / len(fits), 4)
+    inner["delay_s"] = round(sum(f.delay_s for f in fits.values()) / len(fits), 4)  # the predictor's delay
     raw["inner_loop"] = inner
     raw["name"] = out.stem
     raw["description"] = f"{base.name} on the {output} loop identified on a {flavour} vehicle at {rate_hz:.0f} Hz"

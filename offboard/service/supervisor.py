@@ -319,7 +319,11 @@ class Supervisor:
         except DesignError as exc:
             raise DesignError(f"the design cannot fly at {1.0 / ts_s:.1f} Hz: {exc}") from None
         ctl = AttitudeController(
-            design, setup.model, u_limit=setup.u_limit, d_hat_bound_rad_s2=p.limits.d_hat_bound_rad_s2
+            design,
+            setup.model,
+            u_limit=setup.u_limit,
+            d_hat_bound_rad_s2=p.limits.d_hat_bound_rad_s2,
+            delay_samples=p.inner_loop.delay_samples(ts_s) if self.config.output != "actuator" else 0,
         )
         return setup, ctl
 

@@ -83,3 +83,34 @@ def test_offboard_design_reports_the_margins() -> None:
     assert dm["samples"] == {"ndo": delay_margin(p.design_at(0.02), model),
                              "no_ndo": delay_margin(p.design_at(0.02), model, source="none")}
     assert dm["seconds"]["ndo"] == pytest.approx(dm["samples"]["ndo"] * 0.02)
+
+
+def test_the_predictor_extends_the_margin_and_tolerates_a_shorter_delay_than_assumed() -> None:
+    p = load_param_set("rates")
+    ts = 0.01
+    d, model = p.design_at(ts), output_setup("rates", p.inner_loop, ts).model
+    plain = delay_margin(d, model)
+    predicted = delay_margin(d, model, predicted_samples=10)
+    assert plain is not None and predicted is not None
+    assert plain < 10 < predicted  # 10 samples late: lost without the predictor, flown with it (margin 16)
+    for actual in range(0, 11):  # a vehicle faster than identified is no danger either
+        assert decays_with_delay(d, model, actual, predicted_samples=10)
+
+
+def test_the_predictor_rejects_a_constant_disturbance_without_offset() -> None:
+    from offboard.control.controller import AttitudeController, AttitudeMeasurement
+
+    p = load_param_set("rates")
+    ts, n = 0.01, 4
+    d, model = p.design_at(ts), output_setup("rates", p.inner_loop, ts).model
+    ctl = AttitudeController(d, model, delay_samples=n)
+    x1 = x2 = (0.0, 0.0, 0.0)
+    pending = [(0.0, 0.0, 0.0)] * n
+    dist = 0.3 * ts * ts  # 0.3 rad/s² of unmodelled acceleration, per-step units
+    for _ in range(3000):
+        out = ctl.step(AttitudeMeasurement(x1, tuple((b - a) / ts for a, b in zip(x1, x2, strict=True))))
+        pending.append(out.u)
+        u = pending.pop(0)
+        f = model.f(x1, x2, 0.0)
+        x1, x2 = x2, tuple(f[i] + model.g[i] * u[i] + dist for i in range(3))
+    assert max(abs(x) for x in x2) < 1e-4

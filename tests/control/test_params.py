@@ -71,3 +71,14 @@ def test_bad_files_are_refused_clearly(tmp_path: Path, text: str, exc: type[Exce
 def test_unknown_name_lists_the_shipped_sets() -> None:
     with pytest.raises(ParameterError, match=r"shipped sets: .*paper"):
         load_param_set("no-such-set")
+
+
+def test_inner_loop_delay_is_validated_and_carried_in_samples() -> None:
+    from offboard.control.params import InnerLoopConfig
+
+    cfg = InnerLoopConfig.from_mapping({"tau_s": [0.04, 0.05, 0.06], "delay_s": 0.024})
+    assert cfg.delay_samples(0.01) == 2 and cfg.delay_samples(0.004) == 6
+    with pytest.raises(ParameterError, match="delay_s"):
+        InnerLoopConfig.from_mapping({"delay_s": 0.6})
+    with pytest.raises(ParameterError, match="delay_s"):
+        InnerLoopConfig.from_mapping({"delay_s": -0.01})
