@@ -4,12 +4,15 @@
 from __future__ import annotations
 
 import math
+import signal as posix_signal
+import time
 import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomli_w
 from scipy import signal
 
 from offboard.control.params import load_param_set
@@ -91,3 +94,43 @@ def test_a_poor_fit_is_refused_and_nothing_is_written(vehicle: Callable[..., Veh
         ident.kill()
     assert "fit too poor on yaw" in ident.output and "nothing written" in ident.output
     assert not out.exists()
+
+
+def test_a_100_ms_latency_is_identified_and_flown_with_the_predictor_and_not_without(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
+) -> None:
+    """SIM_DELAY_S holds every attitude report back 100 ms (estimator + link latency): 10 samples at 100 Hz,
+    beyond the rates design's 7-sample margin. Identified, the delay goes into the file; flown with it the
+    vehicle holds a 5° reference, flown without it the loop leaves its envelope and is handed back."""
+    v = vehicle("--flavour", "px4")
+    set_bridge_param(v, "SIM_DELAY_S", 0.1)
+    out = tmp_path / "late.toml"
+    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure",
+                     "--axes", "roll", "--amplitude", "5", "--out", str(out)], command="identify")
+    try:
+        assert ident.wait(90) == 0, ident.output
+    finally:
+        ident.kill()
+    raw = tomllib.loads(out.read_text())
+    assert raw["identification"]["roll"]["delay_s"] == pytest.approx(0.1, abs=0.012)
+    assert raw["inner_loop"]["delay_s"] == pytest.approx(0.1, abs=0.012)
+    blind = tmp_path / "blind.toml"  # the same design, told there is no delay
+    raw["inner_loop"]["delay_s"] = 0.0
+    blind.write_text(tomli_w.dumps(raw))
+    assert load_param_set(blind).inner_loop.delay_s == 0.0
+    results = {}
+    for name, params in (("predictor", out), ("blind", blind)):
+        v.wait_mode("LOITER", 8)
+        s = service("--connect", v.url, "--params", str(params), "--configure", "--ref-deg", "5", "0", "0",
+                    "--max-tilt-deg", "30")
+        s.wait_for(r"design flown", 10)
+        assert v.command(176, 1, 6, 0) == 0  # the pilot: OFFBOARD
+        s.wait_for(r"in control", 5)
+        time.sleep(4.0)
+        v.drain()
+        roll = [math.degrees(m.roll) for m in v.attitudes(1.5) if m.get_type() == "ATTITUDE"]
+        results[name] = (roll, "handing back" in s.output)
+        assert s.stop(posix_signal.SIGINT)[0] == 0, s.output
+    roll, handed_back = results["predictor"]
+    assert not handed_back and roll and max(abs(r - 5.0) for r in roll) < 1.0, roll
+    assert results["blind"][1] or max(abs(r - 5.0) for r in results["blind"][0]) > 3.0, results["blind"]
