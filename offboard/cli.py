@@ -469,6 +469,16 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 _DEFAULT_RUN_PARAMS = {"rates": "rates", "attitude": "attitude", "actuator": "flyable"}
+_PRESET_RATES_HZ = {50: "_50hz", 100: "", 250: "_250hz"}  # rates / attitude presets, NDO chosen per rate
+
+
+def _default_params(output: str, rate_hz: float | None) -> str:
+    """The shipped design for ``output``: for rates/attitude the preset nearest the asked rate (100 Hz if none)."""
+    base = _DEFAULT_RUN_PARAMS[output]
+    if output == "actuator":
+        return base
+    nearest = min(_PRESET_RATES_HZ, key=lambda hz: abs(hz - (rate_hz or 100.0)))
+    return base + _PRESET_RATES_HZ[nearest]
 
 
 def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
@@ -487,7 +497,7 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
     if args.takeoff is not None and not args.arm:
         raise UsageError("--takeoff needs --engage --arm")
     names = _axes(args.axes)
-    pset = load_param_set(args.params or _DEFAULT_RUN_PARAMS[args.output or "rates"])
+    pset = load_param_set(args.params or _default_params(args.output or "rates", args.rate))
     output = args.output or pset.inner_loop.output or "rates"
     tilt = math.radians(args.max_tilt_deg)
     if not tilt < math.radians(80.0):

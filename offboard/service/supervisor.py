@@ -369,10 +369,14 @@ class Supervisor:
         if not loop.vertical.has_position((loop.clock.last_ms or 0) / 1000.0):
             print("no LOCAL_POSITION_NED: no altitude hold; holding the hover thrust, tilt-compensated", flush=True)
         ts, stated = loop.controller.ts_s, self.pset.design_spec.ts_s
+        name = self.pset.name
         if abs(ts / stated - 1.0) > 1e-9:
-            log.info("design carried to the rate flown: T = %.2f ms (stated at %.2f ms)", 1000.0 * ts, 1000.0 * stated)
+            log.info(
+                "design carried to the rate flown: T = %.2f ms (%s, stated at %.2f ms)",
+                1000.0 * ts, name, 1000.0 * stated,
+            )
         else:
-            log.info("design flown at its own T = %.2f ms", 1000.0 * ts)
+            log.info("design flown at its own T = %.2f ms (%s)", 1000.0 * ts, name)
 
     # -- 4. engage --------------------------------------------------------------------------
     async def _set_mode(self, name: str, timeout_s: float | None = None) -> None:

@@ -82,3 +82,24 @@ def test_inner_loop_delay_is_validated_and_carried_in_samples() -> None:
         InnerLoopConfig.from_mapping({"delay_s": 0.6})
     with pytest.raises(ParameterError, match="delay_s"):
         InnerLoopConfig.from_mapping({"delay_s": -0.01})
+
+
+def test_rate_presets_keep_the_law_and_choose_the_observer_per_rate() -> None:
+    import cmath
+    import math
+
+    def continuous(z: complex, ts: float) -> complex:
+        return cmath.log(z) / ts
+
+    for mode in ("rates", "attitude"):
+        base = load_param_set(mode)
+        base_model = sorted(continuous(z, base.ts_s).real for z in base.design_at().model_poles)
+        poles = {}
+        for suffix, hz in (("_50hz", 50), ("", 100), ("_250hz", 250)):
+            p = load_param_set(mode + suffix)
+            d = p.design_at()
+            assert p.ts_s == pytest.approx(1.0 / hz)
+            assert p.inner_loop == base.inner_loop
+            assert sorted(continuous(z, p.ts_s).real for z in d.model_poles) == pytest.approx(base_model, abs=1e-3)
+            poles[hz] = math.log(1.0 - d.spec.ndo_gain) / p.ts_s  # the NDO's pole, rad/s
+        assert poles[50] < poles[100] < poles[250] < 0  # slower observers at faster rates (noise / g ∝ T²)

@@ -62,3 +62,20 @@ def test_simulate_takes_noise_from_the_command_line() -> None:
     assert out.returncode == 0, out.stderr
     sensor = json.loads(out.stdout)["interpretation"]["scenario"]["sensor"]
     assert sensor == {"noise_att_deg": 0.1, "noise_rate_deg_s": 2.0, "delay_s": 0.02, "seed": 5}
+
+
+@pytest.mark.parametrize("preset", ["rates_250hz", "rates_50hz"])
+def test_the_rate_presets_observer_is_never_worse_than_none_with_realistic_noise(preset: str) -> None:
+    """0.1° attitude and 2°/s gyro noise (1 sigma), the paper's schedule as 10 N on the channels, in loopback
+    through the bundled autopilot's rate loop at the preset's own rate."""
+    out = subprocess.run(
+        [sys.executable, "-m", "offboard.cli", "loopback", "--params", preset, "--output", "rates", "--no-plots",
+         "--json", "--variants", "ndo,no_ndo", "--disturbance-scale", "1", "--noise-att-deg", "0.1",
+         "--noise-rate-deg-s", "2"],
+        capture_output=True, text=True, timeout=300, check=False,
+    )
+    assert out.returncode == 0, out.stderr
+    v = json.loads(out.stdout)["variants"]
+    for axis in ("roll", "pitch", "yaw"):
+        for metric in ("peak_8_20_deg", "rms_8_20_deg"):
+            assert v["ndo"][axis][metric] < v["no_ndo"][axis][metric], (axis, metric, v["ndo"][axis], v["no_ndo"][axis])

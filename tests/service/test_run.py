@@ -156,7 +156,8 @@ def test_one_design_flies_every_link_rate_measured_from_time_boot_ms(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], rate: int
 ) -> None:
     v = vehicle("--flavour", "px4")
-    s = service("--connect", v.url, "--engage", "--arm", "--configure", "--rate", str(rate), "--ref-deg", "6", "0", "0")
+    s = service("--connect", v.url, "--engage", "--arm", "--configure", "--rate", str(rate), "--ref-deg", "6", "0", "0",
+                "--params", "rates")  # one design, stated at 100 Hz
     got = float(s.wait_for(r"ATTITUDE at ([\d.]+) Hz").group(1))
     assert got == pytest.approx(rate, rel=0.03)
     if rate != 100:  # the shipped design is stated at 100 Hz
@@ -323,3 +324,12 @@ def test_attach_takes_over_at_once_a_vehicle_already_in_offboard(
     code, took = s.stop(signal.SIGINT)
     assert code == 0 and took < 5.0, s.output
     v.wait_mode("LOITER")
+
+
+def test_without_params_the_preset_nearest_the_asked_rate_is_flown(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    v = vehicle("--flavour", "px4")
+    s = service("--connect", v.url, "--configure", "--rate", "250")
+    s.wait_for(r"design flown at its own T = 4\.00 ms \(rates_250hz\)", 10)
+    assert s.stop(signal.SIGINT)[0] == 0
