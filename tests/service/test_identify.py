@@ -26,6 +26,17 @@ def set_bridge_param(v: Vehicle, name: str, value: float) -> None:
     assert v.recv("PARAM_VALUE", 3.0, lambda p: p.param_id == name and p.param_value == pytest.approx(value))
 
 
+def identify(v: Vehicle, out: Path, *extra: str, code: int = 0) -> str:
+    """`offboard identify` taking off from the bridge to 2 m; its exit code checked, its output returned."""
+    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure", "--out", str(out),
+                     *extra], command="identify")
+    try:
+        assert ident.wait(90) == code, ident.output
+    finally:
+        ident.kill()
+    return ident.output
+
+
 def pi_loop_time_constant(p: float, i: float) -> float:
     """63 % rise time of the bridge's rate loop ω/ω_sp = (P s + I)/(s² + P s + I), from scipy."""
     t = np.linspace(0.0, 1.0, 20001)
@@ -40,13 +51,8 @@ def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_
     set_bridge_param(v, "SIM_RATE_P", 30.0)  # not the default: the fit must find it, not assume it
     out = tmp_path / "ours.toml"
     # 5°/s keeps the loop linear: 30 × 0.087 rad/s = 2.6 rad/s² < the 3.84 rad/s² roll authority
-    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure",
-                     "--axes", "roll", "--amplitude", "5", "--out", str(out)], command="identify")
-    try:
-        assert ident.wait(90) == 0, ident.output
-    finally:
-        ident.kill()
-    assert "handed back: the vehicle is in LOITER, armed" in ident.output
+    output = identify(v, out, "--axes", "roll", "--amplitude", "5")
+    assert "handed back: the vehicle is in LOITER, armed" in output
     raw = tomllib.loads(out.read_text())
     fit = raw["identification"]["roll"]
     expected = pi_loop_time_constant(30.0, SIM_RATE_I)
@@ -68,12 +74,7 @@ def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_
 def test_identify_the_attitude_loop_second_order(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
     v = vehicle("--flavour", "px4")
     out = tmp_path / "att.toml"
-    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure", "--output", "attitude",
-                     "--axes", "pitch", "--out", str(out)], command="identify")
-    try:
-        assert ident.wait(90) == 0, ident.output
-    finally:
-        ident.kill()
+    identify(v, out, "--output", "attitude", "--axes", "pitch")
     fit = tomllib.loads(out.read_text())["identification"]["pitch"]
     # the bridge: P attitude loop (SIM_ATT_P 6) over the PI rate loop; as second order roughly
     # omega_n² = K_a/tau, 2 zeta omega_n = 1/tau with tau = 0.05 s: 11 rad/s, 0.91
@@ -85,14 +86,8 @@ def test_a_poor_fit_is_refused_and_nothing_is_written(vehicle: Callable[..., Veh
     v = vehicle("--flavour", "px4")
     set_bridge_param(v, "SIM_NOISE_RATE", 40.0)  # a gyro drowning the response (deg/s, 1 sigma)
     out = tmp_path / "noisy.toml"
-    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure",
-                     "--axes", "yaw", "--amplitude", "4", "--out", str(out), "--max-rate-deg-s", "2000"],
-                    command="identify")
-    try:
-        assert ident.wait(90) == 11, ident.output
-    finally:
-        ident.kill()
-    assert "fit too poor on yaw" in ident.output and "nothing written" in ident.output
+    output = identify(v, out, "--axes", "yaw", "--amplitude", "4", "--max-rate-deg-s", "2000", code=11)
+    assert "fit too poor on yaw" in output and "nothing written" in output
     assert not out.exists()
 
 
@@ -105,12 +100,7 @@ def test_a_100_ms_latency_is_identified_and_flown_with_the_predictor_and_not_wit
     v = vehicle("--flavour", "px4")
     set_bridge_param(v, "SIM_DELAY_S", 0.1)
     out = tmp_path / "late.toml"
-    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure",
-                     "--axes", "roll", "--amplitude", "5", "--out", str(out)], command="identify")
-    try:
-        assert ident.wait(90) == 0, ident.output
-    finally:
-        ident.kill()
+    identify(v, out, "--axes", "roll", "--amplitude", "5")
     raw = tomllib.loads(out.read_text())
     assert raw["identification"]["roll"]["delay_s"] == pytest.approx(0.1, abs=0.012)
     assert raw["inner_loop"]["delay_s"] == pytest.approx(0.1, abs=0.012)
