@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -85,7 +86,11 @@ def _add_experiment_args(p: argparse.ArgumentParser, plot_dir: str) -> None:
     p.add_argument("--duration", type=_positive_float, help="simulated seconds (default 20)")
     p.add_argument("--noise-att-deg", type=_nonnegative_float, help="measured Euler-angle noise, deg (1 sigma)")
     p.add_argument("--noise-rate-deg-s", type=_nonnegative_float, help="measured body-rate noise, deg/s (1 sigma)")
-    p.add_argument("--sensor-delay-s", type=_nonnegative_float, help="measurement latency, s (whole samples)")
+    lat = p.add_mutually_exclusive_group()
+    lat.add_argument("--delay-ms", type=_nonnegative_float, help="measurement latency, ms (rounded to whole samples)")
+    lat.add_argument("--sensor-delay-s", type=_nonnegative_float, help="the same latency in s")
+    p.add_argument("--attitude-filter-s", type=_nonnegative_float,
+                   help="complementary filter on the measured attitude, time constant s (0 = off; default: the set's)")
     p.add_argument("--noise-seed", type=_positive_int, help="seed of the measurement noise (runs are reproducible)")
     p.add_argument("--variants", default="ndo,no_ndo,full_info", help="comma-separated subset")
     p.add_argument("--plot-dir", type=Path, default=Path(plot_dir), help="where the PNGs go")
@@ -104,6 +109,8 @@ def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--params", help="parameter file or shipped set (default: the shipped design for --output)")
     p.add_argument("--rate", type=_positive_float, metavar="HZ",
                      help="the ATTITUDE rate to ask for (default: the design's sample rate)")
+    p.add_argument("--attitude-filter-s", type=_nonnegative_float,
+                   help="complementary filter on the measured attitude, time constant s (0 = off; default: the set's)")
     p.add_argument("--engage", action="store_true", help="switch the vehicle to OFFBOARD / GUIDED_NOGPS ourselves")
     p.add_argument("--arm", action="store_true", help="with --engage: arm (retried until the vehicle is ready)")
     p.add_argument("--takeoff", type=_positive_float, metavar="ALT", help="with --engage --arm: climb ALT m")
@@ -220,6 +227,8 @@ def _scenario_from_args(args: argparse.Namespace) -> tuple[Any, Any]:
     from offboard.experiments.scenario import Scenario
 
     pset = load_param_set(args.params)
+    if args.attitude_filter_s is not None:
+        pset = dataclasses.replace(pset, attitude_filter_s=args.attitude_filter_s)
     sc = Scenario.from_param_set(pset)
     disturbance = args.disturbance
     if args.disturbance_file is not None and disturbance is None:
@@ -236,7 +245,7 @@ def _scenario_from_args(args: argparse.Namespace) -> tuple[Any, Any]:
         "substeps": getattr(args, "substeps", None),
         "noise_att_deg": args.noise_att_deg,
         "noise_rate_deg_s": args.noise_rate_deg_s,
-        "sensor_delay_s": args.sensor_delay_s,
+        "sensor_delay_s": args.sensor_delay_s if args.delay_ms is None else args.delay_ms / 1000.0,
         "noise_seed": args.noise_seed,
     }
     if getattr(args, "no_omega_r_feedback", False):
@@ -498,6 +507,8 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         raise UsageError("--takeoff needs --engage --arm")
     names = _axes(args.axes)
     pset = load_param_set(args.params or _default_params(args.output or "rates", args.rate))
+    if args.attitude_filter_s is not None:
+        pset = dataclasses.replace(pset, attitude_filter_s=args.attitude_filter_s)
     output = args.output or pset.inner_loop.output or "rates"
     tilt = math.radians(args.max_tilt_deg)
     if not tilt < math.radians(80.0):

@@ -226,7 +226,8 @@ class Autopilot:
     def gains(self) -> Gains:
         p = self.params
         return Gains(
-            p["SIM_ATT_P"], p["SIM_RATE_P"], p["SIM_RATE_I"], p["SIM_RATE_D"], p["SIM_RATE_MAX"], p["SIM_U_MAX"]
+            p["SIM_ATT_P"], p["SIM_RATE_P"], p["SIM_RATE_I"], p["SIM_RATE_D"], p["SIM_RATE_MAX"], p["SIM_U_MAX"],
+            yaw_att_p=p["SIM_YAW_ATT_P"] or p["SIM_ATT_P"], yaw_rate_p=p["SIM_YAW_RATE_P"] or p["SIM_RATE_P"],
         )
 
     @property

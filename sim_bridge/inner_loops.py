@@ -29,6 +29,18 @@ class Gains:
     rate_d: float = 0.0
     rate_max: float = 3.5
     u_max: float = 24.0
+    yaw_att_p: float | None = None  # None: att_p (PX4 tunes yaw apart: MC_YAW_P, MC_YAWRATE_P)
+    yaw_rate_p: float | None = None  # None: rate_p
+
+    @property
+    def att_p_axes(self) -> Vec3:
+        y = self.att_p if self.yaw_att_p is None else self.yaw_att_p
+        return (self.att_p, self.att_p, y)
+
+    @property
+    def rate_p_axes(self) -> Vec3:
+        y = self.rate_p if self.yaw_rate_p is None else self.yaw_rate_p
+        return (self.rate_p, self.rate_p, y)
 
 
 class InnerLoops:
@@ -47,9 +59,9 @@ class InnerLoops:
         q_inv = (q[0], -q[1], -q[2], -q[3])
         e = quat_mul(q_inv, q_sp)
         sign = 1.0 if e[0] >= 0 else -1.0
-        k = 2.0 * gains.att_p * sign
+        kp = gains.att_p_axes
         lim = gains.rate_max
-        rates = (k * e[1], k * e[2], k * e[3] + yaw_rate_ff)
+        rates = (2.0 * kp[0] * sign * e[1], 2.0 * kp[1] * sign * e[2], 2.0 * kp[2] * sign * e[3] + yaw_rate_ff)
         return (max(-lim, min(lim, rates[0])), max(-lim, min(lim, rates[1])), max(-lim, min(lim, rates[2])))
 
     def rates_to_moments(
@@ -69,11 +81,12 @@ class InnerLoops:
         out = [0.0, 0.0, 0.0]
         errs = [0.0, 0.0, 0.0]
         alpha_b = [0.0, 0.0, 0.0]
+        kp = gains.rate_p_axes
         for a in range(3):
             sp = rate_sp[a] if math.isfinite(rate_sp[a]) else 0.0
             errs[a] = sp - omega[a]
             d_omega = (omega[a] - prev[a]) / dt if dt > 0 else 0.0
-            alpha_b[a] = gains.rate_p * errs[a] + gains.rate_i * self._integ[a] - gains.rate_d * d_omega
+            alpha_b[a] = kp[a] * errs[a] + gains.rate_i * self._integ[a] - gains.rate_d * d_omega
         try:
             accel = euler_accel_from_body_accel(euler, euler_rate, (alpha_b[0], alpha_b[1], alpha_b[2]))
         except ValueError:  # gimbal lock: fall back to the body demand

@@ -47,6 +47,8 @@ def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
         ParamSpec("SIM_RATE_I", 10.0, 0.0, 500.0, description="rate loop I, (rad/s^2)/rad"),
         ParamSpec("SIM_RATE_D", 0.0, 0.0, 10.0, description="rate loop D, (rad/s^2)/(rad/s^2)"),
         ParamSpec("SIM_RATE_MAX", 3.5, 0.1, 20.0, description="largest body-rate setpoint, rad/s"),
+        ParamSpec("SIM_YAW_ATT_P", 0.0, 0.0, 50.0, description="yaw attitude P (0: SIM_ATT_P), like PX4 MC_YAW_P"),
+        ParamSpec("SIM_YAW_RATE_P", 0.0, 0.0, 500.0, description="yaw rate P (0: SIM_RATE_P), like PX4 MC_YAWRATE_P"),
         ParamSpec(
             "SIM_DIST_TYPE",
             _TYPE_CODE.get(dist, 0),

@@ -16,6 +16,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
+from offboard.control.attitude_filter import AttitudeFilter
 from offboard.control.design import ControllerDesign
 from offboard.control.errors import DesignError, ParameterError
 from offboard.control.model import PlantModel, Vec3
@@ -70,8 +71,12 @@ class AttitudeController:
         "_b0",
         "_delay",
         "_design",
+        "_filter",
         "_g",
         "_hold_zero",
+        "_last_u",
+        "_limits",
+        "_match_u",
         "_model",
         "_ndo",
         "_pending",
@@ -91,9 +96,12 @@ class AttitudeController:
         d_hat_bound_rad_s2: Vec3 = _INF3,
         disturbance: DisturbanceSource = "ndo",
         delay_samples: int = 0,
+        attitude_filter_s: float = 0.0,
     ) -> None:
         """``delay_samples`` n > 0: the command reaches the loop below n samples late (link + autopilot);
-        the law then acts on the state predicted n samples ahead (a predictor, see :meth:`step`)."""
+        the law then acts on the state predicted n samples ahead (a predictor, see :meth:`step`).
+        ``attitude_filter_s`` > 0: the measured angles pass a complementary filter with that time
+        constant before the law and the NDO see them (:mod:`offboard.control.attitude_filter`, D14)."""
         if abs(design.ts_s - model.ts_s) > 1e-12 * design.ts_s:
             raise DesignError(
                 f"design is stated at T = {design.ts_s} s but the model at {model.ts_s} s; "
@@ -120,6 +128,10 @@ class AttitudeController:
         self._ndo = DisturbanceObserver(design.spec.ndo_gain, bound)  # type: ignore[arg-type]
         self._pre = PreController(design)
         self._hold_zero = (False, False, False)
+        self._filter = AttitudeFilter(attitude_filter_s, ts)
+        self._last_u: Vec3 | None = None  # the last command applied (for a bumpless retune)
+        self._match_u: Vec3 | None = None  # set by retuned(): the next step continues from this command
+        self._limits = (u_limit, d_hat_bound_rad_s2, disturbance, delay_samples, attitude_filter_s)
 
     @property
     def design(self) -> ControllerDesign:
@@ -141,11 +153,19 @@ class AttitudeController:
     def delay_samples(self) -> int:
         return self._delay
 
+    @property
+    def attitude_filter(self) -> AttitudeFilter:
+        return self._filter
+
     def reset(self) -> None:
-        """Zero the integrator, the pre-controller lag, the disturbance estimate and the pending commands."""
+        """Zero the integrator, the pre-controller lag, the disturbance estimate, the pending commands
+        and the attitude filter."""
+        self._filter.reset()
         self._ndo.reset()
         self._pre.reset()
         self._pending = deque([(0.0, 0.0, 0.0)] * self._delay)
+        self._last_u = None
+        self._match_u = None
 
     def engage(self, meas: AttitudeMeasurement) -> None:
         """Bumpless start from the measured attitude (docs/paper-decisions.md, D7).
@@ -156,12 +176,58 @@ class AttitudeController:
         an integrator started at zero adds to the initial-condition response.
         """
         self._ndo.reset()
+        self._filter.reset()
         k = sum(self._rho) / self._b0
         ang = meas.euler_rad
         if not all(math.isfinite(a) for a in ang):
             self._pre.reset()
             return
         self._pre.preload((k * ang[0], k * ang[1], k * ang[2]))
+
+    def retuned(
+        self,
+        design: ControllerDesign | None = None,
+        model: PlantModel | None = None,
+        *,
+        u_limit: Vec3 | None = None,
+        d_hat_bound_rad_s2: Vec3 | None = None,
+        disturbance: DisturbanceSource | None = None,
+        delay_samples: int | None = None,
+        attitude_filter_s: float | None = None,
+    ) -> AttitudeController:
+        """A controller with some of this one's design changed, taking over its state bumplessly.
+
+        Built (and so checked) now; the caller swaps it in between two steps. It keeps the disturbance
+        estimate and the NDO's pending prediction (the sampling time does not change in flight, so d̂'s
+        per-step units carry over), the attitude filter and the commands on their way (the newest n of
+        them for a new delay of n). At its first step it solves eq. (24) backwards for the v that gives
+        the last command under the *new* law and model, and sets the pre-controller's integrator so that
+        its output is that v: the command does not jump, whatever changed (bumpless transfer); the new
+        dynamics take over from there. Unchanged arguments keep this controller's values.
+        """
+        design = design or self._design
+        model = model or self._model
+        old_lim, old_bound, old_src, old_delay, old_filter = self._limits
+        new = AttitudeController(
+            design,
+            model,
+            u_limit=old_lim if u_limit is None else u_limit,
+            d_hat_bound_rad_s2=old_bound if d_hat_bound_rad_s2 is None else d_hat_bound_rad_s2,
+            disturbance=old_src if disturbance is None else disturbance,
+            delay_samples=old_delay if delay_samples is None else delay_samples,
+            attitude_filter_s=old_filter if attitude_filter_s is None else attitude_filter_s,
+        )
+        if abs(design.ts_s - self._ts) > 1e-12 * self._ts:
+            raise DesignError("the sampling time cannot change by a retune; build a new controller")
+        new._ndo.take_state(self._ndo)
+        new._filter.take_state(self._filter)
+        old = list(self._pending)
+        n = new._delay
+        fill = old[0] if old else (self._last_u or (0.0, 0.0, 0.0))
+        new._pending = deque(([fill] * max(0, n - len(old)) + old)[-n:] if n else [])
+        new._last_u = self._last_u
+        new._match_u = self._last_u
+        return new
 
     def step(
         self,
@@ -170,8 +236,8 @@ class AttitudeController:
         known_disturbance_rad_s2: Vec3 | None = None,
     ) -> ControlOutput:
         ts = self._ts
-        ang = meas.euler_rad
         rate = meas.euler_rate_rad_s
+        ang = self._filter.update(meas.euler_rad, rate)
         # x1 = Ξ(k), relative to the reference on the circle so yaw never jumps by 2π.
         x1 = (
             reference_rad[0] + ((ang[0] - reference_rad[0] + math.pi) % _TWO_PI - math.pi),
@@ -212,10 +278,18 @@ class AttitudeController:
                 )
                 f = self._model.f(x1, x2, meas.omega_r_rad_s)
             error = (reference_rad[0] - x1[0], reference_rad[1] - x1[1], reference_rad[2] - x1[2])
-        v = self._pre.output(error)
         r1, r2, r3 = self._rho
         b0 = self._b0
         g = self._g
+        if self._match_u is not None:  # first step after a retune: continue from the last command
+            um = self._match_u
+            self._match_u = None
+            v_match = tuple(
+                (um[a] * g[a] * r1 + r1 * (f[a] + d_hat[a]) + r2 * x2[a] + r3 * x1[a]) / b0 for a in range(3)
+            )
+            if all(math.isfinite(x) for x in v_match):
+                self._pre.match_output(error, (v_match[0], v_match[1], v_match[2]))
+        v = self._pre.output(error)
         lim = self._u_limit
         u_dem = [0.0, 0.0, 0.0]
         u = [0.0, 0.0, 0.0]
@@ -242,6 +316,7 @@ class AttitudeController:
         if not all(math.isfinite(x) for x in u_dem):
             return self._invalid(error)
         u_applied = (u[0], u[1], u[2])
+        self._last_u = u_applied
         if self._delay:
             self._pending.append(u_applied)
             self._ndo.record(f_meas, g, self._pending.popleft())  # what acts on the vehicle now

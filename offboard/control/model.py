@@ -156,10 +156,20 @@ class AttitudeLoopModel(_LinearLoopModel):
 
     __slots__ = ()
 
-    def __init__(self, omega_n_rad_s: float, zeta: float, ts_s: float) -> None:
+    def __init__(self, omega_n_rad_s: float | Vec3, zeta: float | Vec3, ts_s: float) -> None:
+        """One ω_n, ζ for all axes or one per axis (roll, pitch, yaw: PX4 tunes yaw apart)."""
         _check_ts(ts_s)
-        if not (0 < omega_n_rad_s < float("inf")) or not (0 < zeta < float("inf")):
+        wn = omega_n_rad_s if isinstance(omega_n_rad_s, tuple) else (omega_n_rad_s,) * 3
+        zt = zeta if isinstance(zeta, tuple) else (zeta,) * 3
+        if len(wn) != 3 or len(zt) != 3 or not all(
+            0 < w < float("inf") and 0 < z < float("inf") for w, z in zip(wn, zt, strict=True)
+        ):
             raise ParameterError(f"attitude-loop ω_n and ζ must be > 0, got {omega_n_rad_s!r}, {zeta!r}")
-        w2t2 = (omega_n_rad_s * ts_s) ** 2
-        c = 2.0 * zeta * omega_n_rad_s * ts_s
-        super().__init__(ts_s, (2.0 - c,) * 3, (c - 1.0 - w2t2,) * 3, (w2t2,) * 3)
+        w2t2 = tuple((w * ts_s) ** 2 for w in wn)
+        c = tuple(2.0 * z * w * ts_s for w, z in zip(wn, zt, strict=True))
+        super().__init__(
+            ts_s,
+            (2.0 - c[0], 2.0 - c[1], 2.0 - c[2]),
+            (c[0] - 1.0 - w2t2[0], c[1] - 1.0 - w2t2[1], c[2] - 1.0 - w2t2[2]),
+            (w2t2[0], w2t2[1], w2t2[2]),
+        )

@@ -74,6 +74,12 @@ class DisturbanceObserver:
                 d[i] = raw
         return self.estimate
 
+    def take_state(self, other: DisturbanceObserver) -> None:
+        """Continue from ``other``'s estimate and pending prediction (a retune: same T, new gain or bound)."""
+        b = self._bound
+        self._d_hat = [max(-b[i], min(b[i], other._d_hat[i])) for i in range(3)]
+        self._pred = other._pred
+
     def forget(self) -> None:
         """Drop the stored prediction: the next sample does not update the estimate (used
         after a sample whose command was not computed, so no stale residual is formed)."""

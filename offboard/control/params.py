@@ -5,13 +5,15 @@ A parameter file has these tables (see params/paper.toml for a commented example
 * ``[vehicle]``    the true vehicle (Table I); the plant simulates it.
 * ``[controller]`` ``knowledge_factor`` — the controller's model is this fraction of every true
                    value (Sec. VI: 0.8) —, ``ts_s``, the sampling time to run at, and
-                   ``bumpless_start`` (preload the integrator from the first measurement).
+                   ``bumpless_start`` (preload the integrator from the first measurement) and
+                   ``attitude_filter_s``, the complementary filter on the measured attitude (0 = off; D14).
 * ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles.
 * ``[limits]``     ``saturation`` per channel (N, N, N·m; 0 = none) and ``d_hat_bound_rad_s2``.
 * ``[scenario]``   the offline experiment (read by :mod:`offboard.experiments.scenario`).
 * ``[inner_loop]`` the autopilot's loops under ``rates`` / ``attitude`` output (:class:`InnerLoopConfig`).
 * ``[interpretation]`` free text: which reading of the paper the set uses, and why.
 * ``[identification]`` the record `offboard identify` leaves (fits, quality, date); not read.
+* ``[tuned]``      live-tuned values `offboard run` keeps (applied only with ``--resume-params``).
 """
 
 from __future__ import annotations
@@ -85,13 +87,22 @@ _RATE_LIMIT = 2.0  # rad/s: below PX4's MC_*RATE_MAX (220°/s) and SIM_RATE_MAX 
 _TILT_LIMIT = math.radians(35.0)
 
 
+def _per_axis(table: str, key: str, value: Any) -> Vec3:
+    """One positive value for all three axes, or a list of three (roll, pitch, yaw)."""
+    values = value if isinstance(value, list) else [value] * 3
+    if len(values) != 3:
+        raise ParameterError(f"{table}.{key} needs one value or three (roll, pitch, yaw), got {value!r}")
+    v = [_positive(table, key, x) for x in values]
+    return (v[0], v[1], v[2])
+
+
 @dataclass(frozen=True, kw_only=True, slots=True)
 class InnerLoopConfig:
     """The autopilot's loops under the controller in ``rates`` / ``attitude`` output (``[inner_loop]``).
 
     * rates: Ξ̈ = (u − Ξ̇)/τ per axis (``tau_s``, one value or three);
-    * attitude: Ξ̈ = ω_n²(u − Ξ) − 2ζω_n Ξ̇ (``omega_n_rad_s``, ``zeta``; or ``att_gain`` K_a for a
-      P attitude loop over the rate loop: ω_n² = K_a/τ, 2ζω_n = 1/τ).
+    * attitude: Ξ̈ = ω_n²(u − Ξ) − 2ζω_n Ξ̇ (``omega_n_rad_s``, ``zeta``, one value or three; or
+      ``att_gain`` K_a for a P attitude loop over the rate loop: ω_n² = K_a/τ, 2ζω_n = 1/τ per axis).
 
     Defaults are the bundled plant's (1/SIM_RATE_P = 0.05 s, SIM_ATT_P = 6); the identification
     issue measures them on real autopilots. ``output`` is the mode the design is made for.
@@ -99,8 +110,8 @@ class InnerLoopConfig:
 
     output: str | None = None
     tau_s: Vec3 = (_TAU_S, _TAU_S, _TAU_S)
-    omega_n_rad_s: float = _OMEGA_N
-    zeta: float = _ZETA
+    omega_n_rad_s: Vec3 = (_OMEGA_N, _OMEGA_N, _OMEGA_N)
+    zeta: Vec3 = (_ZETA, _ZETA, _ZETA)
     rate_limit_rad_s: float = _RATE_LIMIT
     tilt_limit_rad: float = _TILT_LIMIT
     delay_s: float = 0.0  # from our command to the loop below acting on it: the predictor's delay
@@ -112,7 +123,8 @@ class InnerLoopConfig:
     @classmethod
     def from_tau_and_gain(cls, tau_s: float, att_gain: float, **kw: Any) -> InnerLoopConfig:
         wn = math.sqrt(att_gain / tau_s)
-        return cls(tau_s=(tau_s, tau_s, tau_s), omega_n_rad_s=wn, zeta=1.0 / (2.0 * tau_s * wn), **kw)
+        z = 1.0 / (2.0 * tau_s * wn)
+        return cls(tau_s=(tau_s, tau_s, tau_s), omega_n_rad_s=(wn, wn, wn), zeta=(z, z, z), **kw)
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> InnerLoopConfig:
@@ -121,23 +133,21 @@ class InnerLoopConfig:
         output = data.pop("output", None)
         if output is not None and output not in ("rates", "attitude", "actuator"):
             raise ParameterError(f"{t}.output must be rates, attitude or actuator, got {output!r}")
-        tau_raw = data.pop("tau_s", 0.05)
-        taus = tau_raw if isinstance(tau_raw, list) else [tau_raw] * 3
-        if len(taus) != 3:
-            raise ParameterError(f"{t}.tau_s needs one value or three, got {tau_raw!r}")
-        tau = tuple(_positive(t, "tau_s", x) for x in taus)
+        tau = _per_axis(t, "tau_s", data.pop("tau_s", _TAU_S))
         gain = data.pop("att_gain", None)
         wn = data.pop("omega_n_rad_s", None)
         zeta = data.pop("zeta", None)
         if gain is not None and (wn is not None or zeta is not None):
             raise ParameterError(f"{t}: give att_gain or omega_n_rad_s + zeta, not both")
         if gain is not None:
-            k = _positive(t, "att_gain", gain)
-            wn_f = math.sqrt(k / tau[0])
-            zeta_f = 1.0 / (2.0 * tau[0] * wn_f)
+            k = _per_axis(t, "att_gain", gain)
+            wn_l = [math.sqrt(k[i] / tau[i]) for i in range(3)]
+            zeta_l = [1.0 / (2.0 * tau[i] * wn_l[i]) for i in range(3)]
+            wn_f: Vec3 = (wn_l[0], wn_l[1], wn_l[2])
+            zeta_f: Vec3 = (zeta_l[0], zeta_l[1], zeta_l[2])
         else:
-            wn_f = _positive(t, "omega_n_rad_s", wn) if wn is not None else _OMEGA_N
-            zeta_f = _positive(t, "zeta", zeta) if zeta is not None else _ZETA
+            wn_f = _per_axis(t, "omega_n_rad_s", wn if wn is not None else _OMEGA_N)
+            zeta_f = _per_axis(t, "zeta", zeta if zeta is not None else _ZETA)
         rate_lim = _positive(t, "rate_limit_rad_s", data.pop("rate_limit_rad_s", _RATE_LIMIT))
         tilt_deg = _positive(t, "tilt_limit_deg", data.pop("tilt_limit_deg", math.degrees(_TILT_LIMIT)))
         if tilt_deg >= 80.0:
@@ -149,7 +159,7 @@ class InnerLoopConfig:
             raise ParameterError(f"{t}: unknown key(s) {', '.join(sorted(data))}")
         return cls(
             output=output,
-            tau_s=(tau[0], tau[1], tau[2]),
+            tau_s=tau,
             omega_n_rad_s=wn_f,
             zeta=zeta_f,
             rate_limit_rad_s=rate_lim,
@@ -172,6 +182,7 @@ class ParamSet:
     design_spec: DesignSpec
     limits: LimitsConfig
     inner_loop: InnerLoopConfig = field(default_factory=InnerLoopConfig)
+    attitude_filter_s: float = 0.0  # complementary filter on the measured attitude, s (0 = off; D14)
     scenario: Mapping[str, Any] = field(default_factory=dict)
     interpretation: Mapping[str, Any] = field(default_factory=dict)
 
@@ -240,7 +251,7 @@ def load_param_set(name_or_path: str | Path) -> ParamSet:
 def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSet:
     known = {
         "name", "description", "vehicle", "controller", "design", "limits", "inner_loop", "scenario",
-        "interpretation", "identification",
+        "interpretation", "identification", "tuned",
     }
     unknown = set(raw) - known
     if unknown:
@@ -253,6 +264,12 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
     spec = DesignSpec.from_mapping(raw["design"])
     ts = ctl.pop("ts_s", spec.ts_s)
     bumpless = ctl.pop("bumpless_start", False)
+    att_filter = ctl.pop("attitude_filter_s", 0.0)
+    if isinstance(att_filter, bool) or not isinstance(att_filter, int | float) or not (
+        math.isfinite(att_filter) and att_filter >= 0
+    ):
+        raise ParameterError(f"controller.attitude_filter_s must be a time constant >= 0 s (0 = off), "
+                             f"got {att_filter!r}")
     if not isinstance(bumpless, bool):
         raise ParameterError(f"controller.bumpless_start must be true or false, got {bumpless!r}")
     if ctl:
@@ -276,6 +293,7 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
         design_spec=spec,
         limits=LimitsConfig.from_mapping(raw.get("limits", {})),
         inner_loop=InnerLoopConfig.from_mapping(raw.get("inner_loop", {})),
+        attitude_filter_s=float(att_filter),
         scenario=dict(raw.get("scenario", {})),
         interpretation=dict(raw.get("interpretation", {})),
     )

@@ -54,6 +54,13 @@ class PreController:
         self._int = [v_hold[0] / ki, v_hold[1] / ki, v_hold[2] / ki]
         self._lag = [0.0, 0.0, 0.0]
 
+    def match_output(self, error: Vec3, v: Vec3) -> None:
+        """Set the integrator so that :meth:`output` gives ``v`` for ``error`` (bumpless transfer after a
+        retune); the second pole's state is kept."""
+        K, ci, cp = self._gain, self._c_int, self._c_pole
+        for a in range(3):
+            self._int[a] = (v[a] / K - error[a] - cp * self._lag[a]) / ci
+
     def output(self, error: Vec3) -> Vec3:
         """v(k) from e(k) and the current states (does not advance them)."""
         K, ci, cp = self._gain, self._c_int, self._c_pole

@@ -131,6 +131,7 @@ def run_variant(
         u_limit=scenario.saturation,
         d_hat_bound_rad_s2=scenario.d_hat_bound_rad_s2,
         disturbance=source,
+        attitude_filter_s=pset.attitude_filter_s,
     )
     plant = QuadrotorPlant(
         pset.vehicle,

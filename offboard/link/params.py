@@ -143,6 +143,12 @@ class ParamTable:
                 fn(name, float(value))
         return float(value)
 
+    def store(self, name: str, value: float) -> None:
+        """Store a value that follows from another accepted one (no validation, no listeners)."""
+        if name not in self._specs:
+            raise ParamError(f"unknown parameter {name}")
+        self._values[name] = float(value)
+
     def update(self, values: Iterable[tuple[str, float]]) -> None:
         for n, v in values:
             self.set(n, v)

@@ -11,8 +11,8 @@ the base design with the identified ``[inner_loop]`` and an ``[identification]``
 the core's stability checks before it is written (atomically).
 
 The identified delay (mean over the axes) becomes ``[inner_loop] delay_s``: the controller's predictor
-acts on the state that delay ahead (:class:`~offboard.control.controller.AttitudeController`). Per-axis
-ω_n / ζ are recorded, but the attitude model takes one pair: the mean is flown.
+acts on the state that delay ahead (:class:`~offboard.control.controller.AttitudeController`). τ (rates)
+and ω_n / ζ (attitude) are flown per axis; an axis not identified keeps the base design's values.
 """
 
 from __future__ import annotations
@@ -133,8 +133,10 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
         inner["tau_s"] = tau
     else:
         inner.pop("att_gain", None)
-        inner["omega_n_rad_s"] = round(sum(f.omega_n_rad_s for f in fits.values()) / len(fits), 4)
-        inner["zeta"] = round(sum(f.zeta for f in fits.values()) / len(fits), 4)
+        wn, zeta = list(base.inner_loop.omega_n_rad_s), list(base.inner_loop.zeta)
+        for axis, f in fits.items():  # axes not identified keep the base design's values
+            wn[axis], zeta[axis] = round(f.omega_n_rad_s, 4), round(f.zeta, 4)
+        inner["omega_n_rad_s"], inner["zeta"] = wn, zeta
     inner["delay_s"] = round(sum(f.delay_s for f in fits.values()) / len(fits), 4)  # the predictor's delay
     raw["inner_loop"] = inner
     raw["name"] = out.stem

@@ -32,7 +32,7 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 
 from offboard.control.controller import AttitudeController
-from offboard.control.errors import DesignError
+from offboard.control.errors import DesignError, ParameterError
 from offboard.control.params import ParamSet
 from offboard.errors import (
     ArmError,
@@ -316,15 +316,16 @@ class Supervisor:
         )
         try:
             design = p.design_at(ts_s)
-        except DesignError as exc:
+            ctl = AttitudeController(
+                design,
+                setup.model,
+                u_limit=setup.u_limit,
+                d_hat_bound_rad_s2=p.limits.d_hat_bound_rad_s2,
+                delay_samples=p.inner_loop.delay_samples(ts_s) if self.config.output != "actuator" else 0,
+                attitude_filter_s=p.attitude_filter_s,
+            )
+        except (DesignError, ParameterError) as exc:
             raise DesignError(f"the design cannot fly at {1.0 / ts_s:.1f} Hz: {exc}") from None
-        ctl = AttitudeController(
-            design,
-            setup.model,
-            u_limit=setup.u_limit,
-            d_hat_bound_rad_s2=p.limits.d_hat_bound_rad_s2,
-            delay_samples=p.inner_loop.delay_samples(ts_s) if self.config.output != "actuator" else 0,
-        )
         return setup, ctl
 
     def _build_loop(self, ts_s: float, vertical: VerticalLoop) -> FlightLoop:

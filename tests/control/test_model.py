@@ -70,3 +70,21 @@ def test_attitude_model_refuses_bad_loops() -> None:
     for wn, zeta in ((0.0, 1.0), (10.0, 0.0), (math.inf, 1.0)):
         with pytest.raises(ParameterError):
             AttitudeLoopModel(wn, zeta, 0.01)
+
+
+def test_the_attitude_loop_model_takes_one_pair_per_axis() -> None:
+    """PX4 tunes yaw apart: per-axis ω_n, ζ give per-axis coefficients, equal to three one-axis models."""
+    from offboard.control.params import InnerLoopConfig
+
+    per_axis = AttitudeLoopModel((11.0, 10.0, 6.0), (0.9, 0.8, 1.1), 0.01)
+    for axis, (wn, z) in enumerate(((11.0, 0.9), (10.0, 0.8), (6.0, 1.1))):
+        one = AttitudeLoopModel(wn, z, 0.01)
+        assert per_axis.g[axis] == pytest.approx(one.g[axis])
+        x1, x2 = (0.1, -0.2, 0.3), (0.12, -0.21, 0.33)
+        assert per_axis.f(x1, x2, 0.0)[axis] == pytest.approx(one.f(x1, x2, 0.0)[axis])
+    cfg = InnerLoopConfig.from_mapping({"omega_n_rad_s": [11.0, 10.0, 6.0], "zeta": 0.9})
+    assert cfg.omega_n_rad_s == (11.0, 10.0, 6.0) and cfg.zeta == (0.9, 0.9, 0.9)
+    gains = InnerLoopConfig.from_mapping({"tau_s": [0.05, 0.05, 0.1], "att_gain": [6.0, 6.0, 3.0]})
+    assert gains.omega_n_rad_s[2] == pytest.approx((3.0 / 0.1) ** 0.5)
+    with pytest.raises(ParameterError, match="one value or three"):
+        InnerLoopConfig.from_mapping({"omega_n_rad_s": [11.0, 10.0]})

@@ -59,6 +59,8 @@ ndo_gain = 0.35
         (GOOD_DESIGN.replace("ndo_gain = 0.35", ""), ParameterError, "missing key 'ndo_gain'"),
         (GOOD_DESIGN + "[limits]\nsaturation = -3\n", ParameterError, "limits.saturation"),
         (GOOD_DESIGN + "[controller]\nknowledge_factor = 0\n", ParameterError, "knowledge_factor"),
+        (GOOD_DESIGN + "[controller]\nattitude_filter_s = -0.5\n", ParameterError, "attitude_filter_s"),
+        (GOOD_DESIGN + "[controller]\nattitude_filter_s = true\n", ParameterError, "attitude_filter_s"),
     ],
 )
 def test_bad_files_are_refused_clearly(tmp_path: Path, text: str, exc: type[Exception], match: str) -> None:
@@ -85,6 +87,9 @@ def test_inner_loop_delay_is_validated_and_carried_in_samples() -> None:
 
 
 def test_rate_presets_keep_the_law_and_choose_the_observer_per_rate() -> None:
+    """With the attitude filter (D14) the NDO no longer has to slow down at 250 Hz: 50 Hz is faster
+    (noise per sample is divided by a larger g = T²/τ), 100 and 250 Hz share the pole; the paper's
+    1 ms presets keep the measurement unfiltered, as published."""
     import cmath
     import math
 
@@ -102,4 +107,7 @@ def test_rate_presets_keep_the_law_and_choose_the_observer_per_rate() -> None:
             assert p.inner_loop == base.inner_loop
             assert sorted(continuous(z, p.ts_s).real for z in d.model_poles) == pytest.approx(base_model, abs=1e-3)
             poles[hz] = math.log(1.0 - d.spec.ndo_gain) / p.ts_s  # the NDO's pole, rad/s
-        assert poles[50] < poles[100] < poles[250] < 0  # slower observers at faster rates (noise / g ∝ T²)
+        assert poles[50] < poles[100] < 0
+        assert poles[250] == pytest.approx(poles[100])
+        assert all(load_param_set(mode + sfx).attitude_filter_s == 0.5 for sfx in ("_50hz", "", "_250hz"))
+    assert all(load_param_set(name).attitude_filter_s == 0.0 for name in ("paper", "paper_rho0", "flyable"))

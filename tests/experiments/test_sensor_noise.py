@@ -56,7 +56,7 @@ def test_simulate_takes_noise_from_the_command_line() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "offboard.cli", "simulate", "--params", "flyable", "--ts", "0.01", "--duration", "3",
          "--variants", "ndo", "--no-plots", "--json", "--noise-att-deg", "0.1", "--noise-rate-deg-s", "2",
-         "--sensor-delay-s", "0.02", "--noise-seed", "5"],
+         "--delay-ms", "20", "--noise-seed", "5"],
         capture_output=True, text=True, timeout=120, check=False,
     )
     assert out.returncode == 0, out.stderr
@@ -64,12 +64,13 @@ def test_simulate_takes_noise_from_the_command_line() -> None:
     assert sensor == {"noise_att_deg": 0.1, "noise_rate_deg_s": 2.0, "delay_s": 0.02, "seed": 5}
 
 
-@pytest.mark.parametrize("preset", ["rates_250hz", "rates_50hz"])
-def test_the_rate_presets_observer_is_never_worse_than_none_with_realistic_noise(preset: str) -> None:
+@pytest.mark.parametrize(("preset", "output"), [("rates_250hz", "rates"), ("rates_50hz", "rates"),
+                                               ("attitude_250hz", "attitude")])
+def test_the_link_presets_observer_is_never_worse_than_none_with_realistic_noise(preset: str, output: str) -> None:
     """0.1° attitude and 2°/s gyro noise (1 sigma), the paper's schedule as 10 N on the channels, in loopback
-    through the bundled autopilot's rate loop at the preset's own rate."""
+    through the bundled autopilot's loop at the preset's own rate (with the preset's attitude filter, D14)."""
     out = subprocess.run(
-        [sys.executable, "-m", "offboard.cli", "loopback", "--params", preset, "--output", "rates", "--no-plots",
+        [sys.executable, "-m", "offboard.cli", "loopback", "--params", preset, "--output", output, "--no-plots",
          "--json", "--variants", "ndo,no_ndo", "--disturbance-scale", "1", "--noise-att-deg", "0.1",
          "--noise-rate-deg-s", "2"],
         capture_output=True, text=True, timeout=300, check=False,
@@ -79,3 +80,27 @@ def test_the_rate_presets_observer_is_never_worse_than_none_with_realistic_noise
     for axis in ("roll", "pitch", "yaw"):
         for metric in ("peak_8_20_deg", "rms_8_20_deg"):
             assert v["ndo"][axis][metric] < v["no_ndo"][axis][metric], (axis, metric, v["ndo"][axis], v["no_ndo"][axis])
+
+
+def _ndo_and_none(ts: float, attitude_filter_s: float) -> dict[str, dict[str, dict[str, float]]]:
+    from dataclasses import replace
+
+    from offboard.experiments.experiment import run_experiment
+
+    pset = replace(load_param_set("flyable"), attitude_filter_s=attitude_filter_s)
+    sc = Scenario.from_param_set(pset).with_overrides(ts_s=ts, noise_att_deg=0.1, noise_rate_deg_s=2.0)
+    return run_experiment(pset, sc, ("ndo", "no_ndo")).metrics()
+
+
+def test_in_actuator_mode_the_paper_observer_is_worse_than_none_with_noise_unless_the_attitude_is_filtered() -> None:
+    """D14, the decision this test holds: the flyable torque-level design at 100 Hz with an EKF's 0.1° and a
+    filtered gyro's 2°/s. Unfiltered, the NDO turns angle noise into "disturbance" and saturates the
+    actuator (measured 17.0° peak roll against 5.5° without NDO); with the 0.5 s complementary filter it
+    beats no NDO on every axis, peak and RMS."""
+    raw = _ndo_and_none(0.01, 0.0)
+    assert raw["ndo"]["roll"]["peak_8_20_deg"] > 2 * raw["no_ndo"]["roll"]["peak_8_20_deg"]
+    for ts in (0.01, 0.004):
+        m = _ndo_and_none(ts, 0.5)
+        for axis in ("roll", "pitch", "yaw"):
+            for metric in ("peak_8_20_deg", "rms_8_20_deg"):
+                assert m["ndo"][axis][metric] < m["no_ndo"][axis][metric], (ts, axis, metric)

@@ -71,6 +71,28 @@ def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_
     assert roll and max(abs(r) for r in roll) < 2.0
 
 
+def test_identify_per_axis_with_gyro_noise_finds_a_yaw_loop_tuned_apart(
+    vehicle: Callable[..., Vehicle], tmp_path: Path
+) -> None:
+    """Like PX4 (yaw torque from rotor drag: its yaw loop is slower), the bridge's yaw rate loop is set apart
+    (SIM_YAW_RATE_P 12 against SIM_RATE_P 30), with 0.5°/s gyro noise: each axis' τ is the one scipy gives
+    for that axis' PI loop, and the file flies them per axis."""
+    v = vehicle("--flavour", "px4")
+    set_bridge_param(v, "SIM_RATE_P", 30.0)
+    set_bridge_param(v, "SIM_YAW_RATE_P", 12.0)
+    set_bridge_param(v, "SIM_NOISE_RATE", 0.5)
+    out = tmp_path / "axes.toml"
+    identify(v, out, "--axes", "roll,yaw", "--amplitude", "5")
+    raw = tomllib.loads(out.read_text())
+    for axis, p in (("roll", 30.0), ("yaw", 12.0)):
+        fit = raw["identification"][axis]
+        assert fit["tau_s"] == pytest.approx(pi_loop_time_constant(p, SIM_RATE_I), rel=0.15), (axis, fit)
+        assert fit["vaf_check"] >= 0.9, (axis, fit)
+    tau = load_param_set(out).inner_loop.tau_s
+    assert tau[2] > 1.8 * tau[0]  # the yaw loop is flown as the slower loop it is
+    assert tau[1] == load_param_set("rates").inner_loop.tau_s[1]  # pitch not identified: the base design's
+
+
 def test_identify_the_attitude_loop_second_order(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
     v = vehicle("--flavour", "px4")
     out = tmp_path / "att.toml"

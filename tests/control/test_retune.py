@@ -1,0 +1,101 @@
+"""A retune mid-flight (`AttitudeController.retuned`): the command does not jump, whatever changed, and
+the new design then regulates with the new dynamics; a fresh controller engaged instead does jump."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from offboard.control.controller import AttitudeController, AttitudeMeasurement
+from offboard.control.design import DesignSpec, design_controller
+from offboard.control.errors import DesignError
+from offboard.control.model import RateLoopModel
+
+TS = 0.01
+
+
+def controller(model_pole: float, cl_pole: float, ndo_pole: float, tau: float, **kw: object) -> AttitudeController:
+    spec = DesignSpec.from_poles(ts_s=TS, model_poles_rad_s=[model_pole, model_pole],
+                                 closed_loop_poles_rad_s=[cl_pole, cl_pole * 1.1], ndo_pole_rad_s=ndo_pole)
+    return AttitudeController(design_controller(spec), RateLoopModel(tau, TS), **kw)  # type: ignore[arg-type]
+
+
+class RateLoop:
+    """A first-order rate loop (τ_true, 1 ms integration) with a constant acceleration disturbance."""
+
+    def __init__(self, tau: float) -> None:
+        self.tau, self.ang, self.rate = tau, [0.3, -0.2, 0.1], [0.0, 0.0, 0.0]
+
+    def meas(self) -> AttitudeMeasurement:
+        return AttitudeMeasurement(tuple(self.ang), tuple(self.rate))  # type: ignore[arg-type]
+
+    def advance(self, u: tuple[float, float, float]) -> None:
+        for _ in range(10):
+            for a in range(3):
+                self.rate[a] += 0.001 * ((u[a] - self.rate[a]) / self.tau + 0.5)
+                self.ang[a] += 0.001 * self.rate[a]
+
+
+poles = st.floats(-12.0, -3.0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(m_a=poles, c_a=st.floats(-4.0, -1.0), n_a=st.floats(-40.0, -5.0), t_a=st.floats(0.03, 0.1),
+       m_b=poles, c_b=st.floats(-4.0, -1.0), n_b=st.floats(-40.0, -5.0), t_b=st.floats(0.03, 0.1),
+       steps=st.integers(5, 150))
+def test_the_command_is_continuous_across_any_retune(
+    m_a: float, c_a: float, n_a: float, t_a: float, m_b: float, c_b: float, n_b: float, t_b: float, steps: int
+) -> None:
+    plant = RateLoop(0.05)
+    ctl = controller(m_a, c_a, n_a, t_a)
+    ctl.engage(plant.meas())
+    u = (0.0, 0.0, 0.0)
+    for _ in range(steps):
+        u = ctl.step(plant.meas()).u
+        plant.advance(u)
+    spec_b = controller(m_b, c_b, n_b, t_b)
+    new = ctl.retuned(spec_b.design, RateLoopModel(t_b, TS))
+    u_next = new.step(plant.meas()).u
+    for a in range(3):
+        assert u_next[a] == pytest.approx(u[a], abs=1e-9 + 1e-9 * abs(u[a])), (a, u_next, u)
+
+
+def test_after_a_retune_the_new_design_regulates_and_a_fresh_start_would_have_jumped() -> None:
+    plant = RateLoop(0.05)
+    ctl = controller(-8.0, -2.0, -20.0, 0.05)
+    ctl.engage(plant.meas())
+    for _ in range(200):
+        plant.advance(ctl.step(plant.meas()).u)
+    u_before = ctl.step(plant.meas()).u
+    plant.advance(u_before)
+    faster = controller(-8.0, -4.0, -30.0, 0.05)
+    fresh = controller(-8.0, -4.0, -30.0, 0.05)
+    fresh.engage(plant.meas())
+    jump = max(abs(a - b) for a, b in zip(fresh.step(plant.meas()).u, u_before, strict=True))
+    assert jump > 0.02  # rad/s (the 0.5 rad/s² push needs 0.025 rad/s): the integrator and d̂ start over
+    new = ctl.retuned(faster.design)  # closed loop and NDO gain both change
+    assert new.step(plant.meas()).u == pytest.approx(u_before, abs=1e-9)
+    for _ in range(600):
+        plant.advance(new.step(plant.meas()).u)
+    assert max(abs(x) for x in plant.ang) < math.radians(0.05)  # offset-free against the 0.5 rad/s² push
+
+
+def test_the_estimate_carries_over_and_the_delay_line_is_kept() -> None:
+    plant = RateLoop(0.05)
+    ctl = controller(-8.0, -2.0, -20.0, 0.05, delay_samples=3)
+    ctl.engage(plant.meas())
+    for _ in range(300):
+        plant.advance(ctl.step(plant.meas()).u)
+    d_before = ctl.observer.estimate
+    assert abs(d_before[0]) > 0
+    shorter = ctl.retuned(delay_samples=1)
+    assert shorter.observer.estimate == d_before and shorter.delay_samples == 1
+    longer = ctl.retuned(delay_samples=5)
+    assert longer.delay_samples == 5
+    with pytest.raises(DesignError, match="sampling time"):
+        spec = DesignSpec.from_poles(ts_s=0.004, model_poles_rad_s=[-8, -8], closed_loop_poles_rad_s=[-2, -2],
+                                     ndo_pole_rad_s=-20.0)
+        ctl.retuned(design_controller(spec), RateLoopModel(0.05, 0.004))
