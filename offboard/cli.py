@@ -196,6 +196,18 @@ def _build_parser() -> argparse.ArgumentParser:
     run.add_argument("--ref-file", type=Path, help="reference steps: CSV t_s,roll_deg,pitch_deg,yaw_deg")
     run.add_argument("--ref-sine", action="append", default=[], metavar="AXIS:AMP_DEG:FREQ_HZ",
                      help="add a sine to the reference (repeatable)")
+    live = run.add_argument_group("live tuning and telemetry")
+    live.add_argument("--telemetry-hz", type=_nonnegative_float, default=10.0,
+                      help="controller internals as NAMED_VALUE_FLOAT / DEBUG_FLOAT_ARRAY, Hz (0 = off; default 10)")
+    live.add_argument("--telemetry-names", default="DHAT,ERR", metavar="GROUPS",
+                      help="which internals also go out as NAMED_VALUE_FLOAT: comma-separated of REF, ERR, V, DHAT, "
+                      "U, SAT, LAT, or 'none' (default DHAT,ERR; all of them are in DEBUG_FLOAT_ARRAY OFB_CTL)")
+    live.add_argument("--resume-params", action="store_true",
+                      help="apply the values tuned live at the last run (stored in the parameter or state file)")
+    live.add_argument("--tune-state", type=Path, metavar="FILE",
+                      help="where live-tuned values of a shipped preset are kept "
+                      "(default $XDG_STATE_HOME/offboard/NAME.tuned.toml)")
+    live.add_argument("--no-persist", action="store_true", help="do not write live-tuned values anywhere")
 
     ident = sub.add_parser(
         "identify",
@@ -536,8 +548,23 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         wait_s=args.wait,
         arm_timeout_s=args.arm_timeout,
         status_interval_s=args.status_interval,
+        telemetry_hz=getattr(args, "telemetry_hz", 10.0),
+        telemetry_names=_telemetry_names(getattr(args, "telemetry_names", "DHAT,ERR")),
+        tune_state=getattr(args, "tune_state", None),
+        resume_params=getattr(args, "resume_params", False),
+        persist=not getattr(args, "no_persist", False),
     )
     return pset, config
+
+
+def _telemetry_names(text: str) -> tuple[str, ...]:
+    from offboard.service.telemetry import NAMED_GROUPS
+
+    names = tuple(n.strip().upper() for n in text.split(",") if n.strip() and n.strip().lower() != "none")
+    bad = [n for n in names if n not in NAMED_GROUPS]
+    if bad:
+        raise UsageError(f"--telemetry-names: unknown {', '.join(bad)}; use a subset of {', '.join(NAMED_GROUPS)}")
+    return names
 
 
 def _axes(text: str) -> list[str]:
@@ -564,7 +591,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     if not 0.0 < args.min_vaf < 1.0:
         raise UsageError("--min-vaf must be in (0, 1)")
     cfg = IdentifyConfig(
-        run=replace(run_cfg, axes=(True, True, True)),
+        run=replace(run_cfg, axes=(True, True, True), persist=False),
         axes=axes,
         amplitude=math.radians(amp),
         out=args.out or Path(f"identified-{run_cfg.output}.toml"),

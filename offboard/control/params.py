@@ -37,6 +37,7 @@ __all__ = [
     "LimitsConfig",
     "ParamSet",
     "load_param_set",
+    "is_shipped",
     "resolve_param_path",
     "shipped_sets",
 ]
@@ -206,6 +207,16 @@ def _presets() -> Traversable:
         return importlib.resources.files(_PRESETS_PACKAGE)
     except ModuleNotFoundError:
         return Path(__file__).resolve().parents[2] / "params"
+
+
+def is_shipped(path: Path | None) -> bool:
+    """Whether ``path`` is one of the shipped preset files (never to be written)."""
+    if path is None:
+        return False
+    try:
+        return Path(str(path)).resolve().parent == Path(str(_presets())).resolve()
+    except OSError:
+        return False
 
 
 def shipped_sets() -> list[str]:

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import math
 import struct
+
+import numpy as np
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Literal
@@ -166,7 +168,7 @@ class ParamTable:
         if spec is None:
             raise ParamError(f"unknown parameter {name}")
         if param_type == mavlink.MAV_PARAM_TYPE_REAL32 or spec.kind == "float":
-            return float(param_value)
+            return shortest_float32(param_value)
         return decode_param_value(self.flavour, param_value, param_type)
 
     def param_value_msg(self, name: str) -> MAVLinkMessage:
@@ -174,6 +176,14 @@ class ParamTable:
         return mavlink.MAVLink_param_value_message(
             name.encode("ascii"), value, wire_type, len(self._order), self._index[name]
         )
+
+
+def shortest_float32(wire: float) -> float:
+    """The decimal a user typed, from the float32 that carried it: 0.08 arrives as 0.07999999821186066 and is
+    stored as 0.08 (the shortest decimal that rounds to the same float32; NaN and inf pass through)."""
+    if not math.isfinite(wire):
+        return float(wire)
+    return float(repr(np.float32(wire)).removeprefix("np.float32(").removesuffix(")"))
 
 
 def param_id_str(raw: bytes | str) -> str:

@@ -86,6 +86,7 @@ class AutopilotSession:
         self._params: dict[str, list[asyncio.Future[MAVLinkMessage]]] = {}
         self._param_types: dict[str, int] = {}
         self._listeners: dict[str, list[Listener]] = {}
+        self._any_listeners: dict[str, list[Listener]] = {}
         self._hb_task: asyncio.Task[None] | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -157,6 +158,12 @@ class AutopilotSession:
                 await asyncio.wait_for(self._heartbeat_event.wait(), min(left, 1.5))
 
     # -- subscriptions -----------------------------------------------------------------------
+    def subscribe_any(self, mtype: str, fn: Listener) -> Callable[[], None]:
+        """Call ``fn`` for every ``mtype`` received from *any* system (a ground station addressing our
+        parameter server), not only from the autopilot; returns the unsubscribe function."""
+        self._any_listeners.setdefault(mtype, []).append(fn)
+        return lambda: self._any_listeners[mtype].remove(fn)
+
     def subscribe(self, mtype: str, fn: Listener) -> Callable[[], None]:
         """Call ``fn(msg)`` for every ``mtype`` message from the target; returns the unsubscriber."""
         self._listeners.setdefault(mtype, []).append(fn)
@@ -248,6 +255,8 @@ class AutopilotSession:
         mtype = msg.get_type()
         if self._discover and mtype == "HEARTBEAT" and is_autopilot(msg):
             self._adopt(msg)
+        for fn in self._any_listeners.get(mtype, ()):
+            fn(msg)
         if (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
             return
         if mtype == "HEARTBEAT":

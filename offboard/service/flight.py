@@ -28,6 +28,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.kinematics import euler_rates_from_body_rates
@@ -40,7 +41,7 @@ from offboard.service.reference import Reference
 from offboard.service.timing import SampleClock
 from offboard.service.vertical import VerticalLoop
 
-__all__ = ["Envelope", "FlightLoop", "FlightStats"]
+__all__ = ["Envelope", "FlightLoop", "FlightStats", "StepRecord"]
 
 log = logging.getLogger(__name__)
 
@@ -59,6 +60,19 @@ class Envelope:
     max_tilt_rad: float = math.radians(45.0)
     max_rate_rad_s: float = math.radians(250.0)
     divergence_error_rad: float = math.radians(30.0)  # |reference − angle| on a flown axis
+
+
+class StepRecord(NamedTuple):
+    """One control step's internals, for telemetry (all rad, rad/s or the mode's units; d̂ in rad/s²)."""
+
+    t_ms: int
+    reference: Vec3
+    error: Vec3
+    v: Vec3
+    d_hat: Vec3
+    u: Vec3
+    saturated: tuple[bool, bool, bool]
+    latency_s: float
 
 
 @dataclass(slots=True)
@@ -122,6 +136,10 @@ class FlightLoop:
         self._excitation: tuple[int, Excitation, ExcitationLog, Callable[[], None]] | None = None
         self._excite_ms: int | None = None
         self.last_sample_monotonic = -math.inf
+        self.reference_offset: Vec3 = (0.0, 0.0, 0.0)  # added to the reference (live tuning: REF_*)
+        self.on_step: Callable[[StepRecord], None] | None = None  # telemetry of each control step
+        self._staged: tuple[OutputSetup, Callable[[AttitudeController], AttitudeController]] | None = None
+        self.retunes = 0
 
     # -- supervisor's side ------------------------------------------------------------------
     def take_control(self, climb_to_m: float | None = None) -> None:
@@ -158,6 +176,11 @@ class FlightLoop:
         self.clock.period_s = controller.ts_s
         self._needs_reset = True
 
+    def stage(self, setup: OutputSetup, recipe: Callable[[AttitudeController], AttitudeController]) -> None:
+        """A live retune: at the start of the next sample (between two control steps) the controller
+        becomes ``recipe(controller)``, which continues bumplessly from the one flying."""
+        self._staged = (setup, recipe)
+
     # -- the per-sample path ----------------------------------------------------------------
     def on_attitude(self, msg: MAVLinkMessage) -> None:
         t0 = time.perf_counter()
@@ -180,6 +203,12 @@ class FlightLoop:
         if kind in ("duplicate", "late"):
             st.ignored += 1
             return
+        if self._staged is not None:
+            setup, recipe = self._staged
+            self._staged = None
+            self.controller = recipe(self.controller)
+            self.setup = setup
+            self.retunes += 1
         self.last_sample_monotonic = time.monotonic()
         if kind == "reboot":
             st.reboots += 1
@@ -229,6 +258,9 @@ class FlightLoop:
         assert self._engage_ms is not None
         t_rel = (t_ms - self._engage_ms) / 1000.0
         ref = self.reference.at(t_rel, self._heading)
+        off = self.reference_offset
+        if off != (0.0, 0.0, 0.0):
+            ref = (ref[0] + off[0], ref[1] + off[1], math.remainder(ref[2] + off[2], 2.0 * math.pi))
         out = self.controller.step(meas, ref)
         if not out.valid:
             st.invalid += 1
@@ -241,6 +273,11 @@ class FlightLoop:
             self._trip(f"diverged (attitude error {math.degrees(max(flown)):.1f}° on a flown axis)")
         st.controlled += 1
         self._send_u(u, euler, now_s, t_ms)
+        if self.on_step is not None:
+            t2 = self.controller.ts_s ** 2
+            d = out.d_hat
+            self.on_step(StepRecord(t_ms, ref, out.error_rad, out.v, (d[0] / t2, d[1] / t2, d[2] / t2), u,
+                                    out.saturated, self.stats.last_latency_s))
 
     # -- helpers ----------------------------------------------------------------------------
     def _engage(self, meas: AttitudeMeasurement, t_ms: int, now_s: float) -> None:

@@ -30,6 +30,7 @@ import math
 import time
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from offboard.control.controller import AttitudeController
 from offboard.control.errors import DesignError, ParameterError
@@ -55,10 +56,15 @@ from offboard.link.flavours import (
     flavour_for_autopilot,
 )
 from offboard.link.mavlink import mavlink
+from offboard.link.params import ParamError
 from offboard.link.session import AutopilotSession
 from offboard.service.flight import Envelope, FlightLoop
+from offboard.service.live import LiveParams
 from offboard.service.modes import OutputSetup, output_setup
+from offboard.service.param_store import TuneStore
 from offboard.service.reference import Reference
+from offboard.service.telemetry import Telemetry
+from offboard.service.tuning import Tuner
 from offboard.service.vertical import ThrustConvention, VerticalLoop
 
 __all__ = ["RunConfig", "Supervisor"]
@@ -98,6 +104,11 @@ class RunConfig:
     arm_timeout_s: float = 120.0
     mode_timeout_s: float = 5.0
     status_interval_s: float = 5.0
+    telemetry_hz: float = 10.0  # controller internals on the wire (NAMED_VALUE_FLOAT, DEBUG_FLOAT_ARRAY)
+    telemetry_names: tuple[str, ...] = ("DHAT", "ERR")  # which also go out as NAMED_VALUE_FLOAT
+    tune_state: Path | None = None  # where tuned values go for a shipped preset (None: the default)
+    resume_params: bool = False  # apply the tuned values stored at the last run
+    persist: bool = True  # write accepted changes (live tuning) to the parameter or state file
 
 
 Mission = Callable[["Supervisor"], Awaitable[None]]
@@ -118,6 +129,9 @@ class Supervisor:
         self._blocked = False  # after an automatic hand-back: wait for the pilot's next switch
         self._stop = asyncio.Event()
         self.watching = False  # in the watch phase: a stop request hands back instead of cancelling
+        self.stale_s = config.stale_s  # live-tunable (STALE_S)
+        self.live: LiveParams | None = None
+        self.telemetry: Telemetry | None = None
 
     # -- public ---------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -149,11 +163,22 @@ class Supervisor:
             await self._handshake(unsub)
             await self._check_configuration()
             await self._measure_rate_and_carry_design()
-            if self.config.engage:
-                await self._engage()
-            if self.mission is None:
-                return await self._watch()
-            return await self._run_mission(self.mission)
+            self._start_live()
+            persist = asyncio.create_task(self.live.persist_forever()) if self.live is not None else None
+            try:
+                if self.config.engage:
+                    await self._engage()
+                if self.mission is None:
+                    return await self._watch()
+                return await self._run_mission(self.mission)
+            finally:
+                if persist is not None:
+                    persist.cancel()
+                    with contextlib.suppress(asyncio.CancelledError):
+                        await persist
+                if self.live is not None:
+                    await self.live.flush()
+                    self.live.close()
         finally:
             for u in unsub:
                 u()  # type: ignore[operator]
@@ -379,6 +404,48 @@ class Supervisor:
         else:
             log.info("design flown at its own T = %.2f ms (%s)", 1000.0 * ts, name)
 
+    # -- live tuning and telemetry ------------------------------------------------------------
+    def _start_live(self) -> None:
+        """The parameter server (live tuning, stability-gated), persistence and the internals on the wire."""
+        loop, spec, cfg = self.loop, self.spec, self.config
+        assert loop is not None and spec is not None
+        self.telemetry = Telemetry(self.session.send, cfg.telemetry_hz, named_groups=cfg.telemetry_names)
+        loop.on_step = self.telemetry.on_step
+        tuner = Tuner(
+            self.pset,
+            loop.controller.design,
+            ts_s=loop.controller.ts_s,
+            output=cfg.output,
+            flavour=spec.name,
+            hover_thrust=loop.vertical.hover_thrust,
+            envelope=cfg.envelope,
+            stale_s=cfg.stale_s,
+            rate_hz=self.measured_rate_hz or 1.0 / loop.controller.ts_s,
+            in_control=lambda: loop.in_control,
+            controller=lambda: loop.controller,
+            telemetry_hz=cfg.telemetry_hz,
+        )
+        store = TuneStore(self.pset, cfg.tune_state) if cfg.persist else None
+        self.live = live = LiveParams(
+            self.session, loop, tuner, compid=self.session.link.codec.mav.srcComponent, telemetry=self.telemetry,
+            store=store, on_applied=lambda a: setattr(self, "stale_s", a.stale_s),
+        )
+        log.info("parameter server: %d parameters at component %d", len(tuner.table),
+                 self.session.link.codec.mav.srcComponent)
+        if store is None:
+            return
+        stored = store.load()
+        if stored and cfg.resume_params:
+            try:
+                for line in live.resume(stored, store.rate_hz()):
+                    print(line, flush=True)
+            except ParamError as exc:
+                raise ConfigurationError(f"tuned values in {store.path} refused: {exc}") from None
+            # what the file holds stays the base: the resumed values are still "tuned"
+        elif stored:
+            print(f"{len(stored)} tuned value(s) in {store.path} not applied (--resume-params applies them)",
+                  flush=True)
+
     # -- 4. engage --------------------------------------------------------------------------
     async def _set_mode(self, name: str, timeout_s: float | None = None) -> None:
         """Ask for mode ``name`` until HEARTBEAT shows it (never trust the ACK alone)."""
@@ -502,7 +569,7 @@ class Supervisor:
             if loop.in_control:
                 reason = self._trip_reason
                 age = time.monotonic() - loop.last_sample_monotonic
-                if reason is None and age > cfg.stale_s:
+                if reason is None and age > self.stale_s:
                     reason = f"ATTITUDE stream stale for {age:.2f} s"
                 if reason is not None:
                     await self._hand_back(reason, automatic=True)

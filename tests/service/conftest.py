@@ -12,6 +12,7 @@ import re
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -40,9 +41,11 @@ class Service:
         cmd = [sys.executable, "-m", "offboard.cli", command, *args]
         if ignore_sigint:  # as a shell's background job: SIGINT ignored, and that survives exec
             cmd = [sys.executable, "-c", _EXEC_WITH_SIGINT_IGNORED, *cmd]
+        # live-tuned values of shipped presets go to $XDG_STATE_HOME: never the user's home in a test
+        state = os.environ.get("OFFBOARD_TEST_STATE_HOME") or tempfile.mkdtemp(prefix="offboard-state-")
         self.proc = subprocess.Popen(
             cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            env={**os.environ, "PYTHONUNBUFFERED": "1", "XDG_STATE_HOME": state},
         )
         self.lines: list[str] = []
         assert self.proc.stdout is not None

@@ -1,0 +1,337 @@
+"""Live tuning: the controller's parameters as one fixed table, every change validated as a whole design.
+
+Pure (no I/O): :class:`Tuner` holds the values, refuses a change that would not fly — non-finite, out
+of range, a design the core's checks reject (closed loop, pre-controller and NDO inside the unit circle,
+offset-free), a change that cannot be made bumplessly while in control — and otherwise hands the flight
+loop a *recipe* for the new controller, applied between two control steps with bumpless transfer
+(:meth:`~offboard.control.controller.AttitudeController.retuned`).
+
+The design is held as the discrete coefficients at the rate flown (``MDL_A1/A2``: the model
+A(z) = z² + a1 z + a2; ``CL_A1/A2``: the closed loop D_C(z)), and also shown in pole form (``MDL_P1/P2``,
+``CL_P1/P2``, rad/s, z = e^{sT}). Changing one pole of a pair keeps the other, so any single change in
+pole form is a stable pair; the coefficient form can pass through unstable pairs, so a change of both
+coefficients is made atomically with ``TUNE_HOLD``: while it is 1, sets are range-checked and held,
+and setting it back to 0 applies them all at once — or refuses them all, restoring the values flown.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from offboard.control.controller import AttitudeController
+from offboard.control.design import ControllerDesign, DesignSpec, design_controller
+from offboard.control.errors import ControlError
+from offboard.control.params import InnerLoopConfig, ParamSet
+from offboard.link.params import Flavour, ParamError, ParamSpec, ParamTable
+from offboard.service.flight import Envelope
+from offboard.service.modes import OutputSetup, output_setup
+
+__all__ = ["NOT_IN_FLIGHT", "OUTPUT_CODES", "Recipe", "Tuner"]
+
+OUTPUT_CODES = {"rates": 0, "attitude": 1, "actuator": 2}
+_OUTPUT_NAMES = {v: k for k, v in OUTPUT_CODES.items()}
+NOT_IN_FLIGHT = frozenset({"OUT_MODE", "CTL_RATE_HZ"})  # not bumpless: refused while in control
+_POLE_PAIRS = {"MDL_P1": ("MDL", 0), "MDL_P2": ("MDL", 1), "CL_P1": ("CL", 0), "CL_P2": ("CL", 1)}
+_AXES = ("R", "P", "Y")
+
+Recipe = Callable[[AttitudeController], AttitudeController]
+
+
+@dataclass(frozen=True, slots=True)
+class Applied:
+    """What an accepted change does: a new controller (and setup) for the loop, and the rest."""
+
+    setup: OutputSetup
+    recipe: Recipe
+    envelope: Envelope
+    hover_thrust: float
+    reference_offset_rad: tuple[float, float, float]
+    stale_s: float
+    telemetry_hz: float
+    changed: tuple[str, ...]  # names whose value changed (the one set and its dependents)
+
+
+def _real_poles(monic: tuple[float, float], ts: float) -> tuple[float, float] | None:
+    """The pair of continuous poles (rad/s) of z² + a1 z + a2, if both roots are real and in (0, 1)."""
+    roots = np.roots([1.0, monic[0], monic[1]])
+    if np.max(np.abs(np.imag(roots))) > 1e-6 or not all(0.0 < r.real < 1.0 for r in roots):  # a double root: ~1e-8
+        return None
+    s = sorted(math.log(float(r.real)) / ts for r in roots)
+    return (s[1], s[0])  # slower pole first
+
+
+def _monic(poles: tuple[float, float], ts: float) -> tuple[float, float]:
+    z1, z2 = math.exp(poles[0] * ts), math.exp(poles[1] * ts)
+    return (-(z1 + z2), z1 * z2)
+
+
+def _specs(v: Mapping[str, float]) -> list[ParamSpec]:
+    f = ParamSpec
+    specs = [
+        f("NDO_L", v["NDO_L"], 1e-6, 1.999999, description="NDO gain L per sample, eq. (14); stable for 0 < L < 2"),
+        f("NDO_ON", v["NDO_ON"], 0, 1, "int32", "1: the law uses the NDO's estimate; 0: d-hat = 0 (without NDO)"),
+        f("MDL_A1", v["MDL_A1"], -3.0, 3.0, description="law's model A(z) = z^2 + a1 z + a2: a1 (eqs. 25-26)"),
+        f("MDL_A2", v["MDL_A2"], -3.0, 3.0, description="law's model: a2"),
+        f("CL_A1", v["CL_A1"], -3.0, 3.0, description="closed loop D_C(z) = z^2 + a1 z + a2: a1 (eq. 28)"),
+        f("CL_A2", v["CL_A2"], -3.0, 3.0, description="closed loop: a2"),
+        f("MDL_P1", v["MDL_P1"], -5000.0, 0.0, description="law's model pole 1, rad/s (0: not two real poles)"),
+        f("MDL_P2", v["MDL_P2"], -5000.0, 0.0, description="law's model pole 2, rad/s"),
+        f("CL_P1", v["CL_P1"], -5000.0, 0.0, description="closed-loop pole 1, rad/s (0: not two real poles)"),
+        f("CL_P2", v["CL_P2"], -5000.0, 0.0, description="closed-loop pole 2, rad/s"),
+        f("ATT_FILT_S", v["ATT_FILT_S"], 0.0, 10.0, description="attitude complementary filter, s (0 off; D14)"),
+        *(f(f"TAU_{a}", v[f"TAU_{a}"], 0.002, 2.0, description=f"rate-loop time constant {a}, s") for a in _AXES),
+        *(f(f"WN_{a}", v[f"WN_{a}"], 0.1, 300.0, description=f"attitude-loop omega_n {a}, rad/s") for a in _AXES),
+        *(f(f"ZETA_{a}", v[f"ZETA_{a}"], 0.05, 5.0, description=f"attitude-loop zeta {a}") for a in _AXES),
+        f("DELAY_S", v["DELAY_S"], 0.0, 0.5, description="command delay the predictor assumes, s (D13)"),
+        f("RATE_LIM", v["RATE_LIM"], 0.05, 20.0, description="rates output: largest rate command, rad/s"),
+        f("TILT_LIM_DEG", v["TILT_LIM_DEG"], 1.0, 79.0, description="attitude output: largest tilt command, deg"),
+        f("U_LIM", v["U_LIM"], 0.01, 1e6, description="actuator output: channel limit, N (N m yaw)"),
+        f("THR_HOVER", v["THR_HOVER"], 0.06, 0.94, description="hover thrust, normalized"),
+        f("REF_ROLL", v["REF_ROLL"], -60.0, 60.0, description="reference roll offset, deg (inside the envelope)"),
+        f("REF_PITCH", v["REF_PITCH"], -60.0, 60.0, description="reference pitch offset, deg"),
+        f("REF_YAW", v["REF_YAW"], -180.0, 180.0, description="reference yaw offset from the held heading, deg"),
+        f("ENV_TILT_DEG", v["ENV_TILT_DEG"], 1.0, 79.0, description="envelope: hand back beyond this tilt, deg"),
+        f("ENV_RATE_DEG", v["ENV_RATE_DEG"], 5.0, 3000.0, description="envelope: largest body rate, deg/s"),
+        f("ENV_ERR_DEG", v["ENV_ERR_DEG"], 1.0, 90.0, description="envelope: attitude error called divergence, deg"),
+        f("STALE_S", v["STALE_S"], 0.05, 5.0, description="hand back after this long without ATTITUDE, s"),
+        f("TLM_RATE_HZ", v["TLM_RATE_HZ"], 0.0, 100.0, description="controller internals on the wire, Hz (0 off)"),
+        f("OUT_MODE", v["OUT_MODE"], 0, 2, "int32", "output: 0 rates, 1 attitude, 2 actuator (not in control)"),
+        f("CTL_RATE_HZ", v["CTL_RATE_HZ"], 20.0, 1000.0, description="ATTITUDE rate to fly at, Hz (not in control)"),
+        f("TUNE_HOLD", 0, 0, 1, "int32", "1: hold sets; 0: apply the held sets at once (or refuse them all)"),
+    ]
+    return specs
+
+
+class Tuner:
+    """The service's live parameters over one flight configuration.
+
+    ``ts_s`` is the sampling time flown (the design is held at it); ``in_control`` says whether a
+    change must be bumpless; ``controller`` is the one flying (its state is what a retune continues).
+    """
+
+    def __init__(
+        self,
+        pset: ParamSet,
+        design: ControllerDesign,
+        *,
+        ts_s: float,
+        output: str,
+        flavour: Flavour,
+        hover_thrust: float,
+        envelope: Envelope,
+        stale_s: float,
+        rate_hz: float,
+        in_control: Callable[[], bool],
+        controller: Callable[[], AttitudeController],
+        telemetry_hz: float = 10.0,
+        attitude_filter_s: float | None = None,
+    ) -> None:
+        self.pset = pset
+        self.ts_s = ts_s
+        self._in_control = in_control
+        self._controller = controller
+        self._allowed_outputs = {output} if output == "actuator" else {"rates", "attitude"}
+        spec = design.spec
+        r1, r2, r3 = spec.rho
+        self._rho1 = r1
+        self._unity_dc = abs(spec.model_numerator - (r1 + r2 + r3)) <= 1e-9 * max(1.0, abs(spec.model_numerator))
+        self._base_spec = spec
+        inner = pset.inner_loop
+        sat = pset.limits.saturation[0]
+        v: dict[str, float] = {
+            "NDO_L": spec.ndo_gain,
+            "NDO_ON": 1,
+            "MDL_A1": r2 / r1,
+            "MDL_A2": r3 / r1,
+            "CL_A1": spec.closed_loop_den[0],
+            "CL_A2": spec.closed_loop_den[1],
+            "ATT_FILT_S": pset.attitude_filter_s if attitude_filter_s is None else attitude_filter_s,
+            "DELAY_S": inner.delay_s if output != "actuator" else 0.0,
+            "RATE_LIM": inner.rate_limit_rad_s,
+            "TILT_LIM_DEG": math.degrees(inner.tilt_limit_rad),
+            "U_LIM": sat if math.isfinite(sat) else 24.0,
+            "THR_HOVER": hover_thrust,
+            "REF_ROLL": 0.0,
+            "REF_PITCH": 0.0,
+            "REF_YAW": 0.0,
+            "ENV_TILT_DEG": math.degrees(envelope.max_tilt_rad),
+            "ENV_RATE_DEG": math.degrees(envelope.max_rate_rad_s),
+            "ENV_ERR_DEG": math.degrees(envelope.divergence_error_rad),
+            "STALE_S": stale_s,
+            "TLM_RATE_HZ": telemetry_hz,
+            "OUT_MODE": OUTPUT_CODES[output],
+            "CTL_RATE_HZ": rate_hz,
+        }
+        for i, a in enumerate(_AXES):
+            v[f"TAU_{a}"] = inner.tau_s[i]
+            v[f"WN_{a}"] = inner.omega_n_rad_s[i]
+            v[f"ZETA_{a}"] = inner.zeta[i]
+        self._fill_poles(v)
+        self.table = ParamTable(_specs(v), flavour, validator=self._validate)
+        self._flown: dict[str, float] = {n: self.table[n] for n in self.table.names}
+        self._held: dict[str, float] = {}
+        self._pending: tuple[dict[str, float], Applied | None] | None = None
+        self.reverted: list[str] = []  # set when a TUNE_HOLD release was refused: shown flown again
+        self.last_refusal: str | None = None
+        self.build(self._flown)  # the starting point must be a design that flies
+
+    # -- the two forms of the design ----------------------------------------------------------
+    def _fill_poles(self, v: dict[str, float], forms: tuple[str, ...] = ("MDL", "CL")) -> None:
+        for form in forms:
+            pair = _real_poles((v[f"{form}_A1"], v[f"{form}_A2"]), self.ts_s)
+            v[f"{form}_P1"], v[f"{form}_P2"] = pair if pair is not None else (0.0, 0.0)
+
+    def _with_change(self, name: str, value: float) -> dict[str, float]:
+        """All values after setting ``name``, with the other form of the design following."""
+        v = dict(self._flown)
+        v.update(self._held)
+        v[name] = float(value)
+        if name in _POLE_PAIRS:
+            form, i = _POLE_PAIRS[name]
+            if not value < 0:
+                raise ParamError(f"{name}: a pole must be < 0 rad/s (stable), got {value:g}")
+            other = v[f"{form}_P{2 - i}"]
+            pair = [other, other] if other < 0 else [value, value]  # not two real poles before: a double pole
+            pair[i] = value
+            v[f"{form}_A1"], v[f"{form}_A2"] = _monic((pair[0], pair[1]), self.ts_s)
+            v[f"{form}_P1"], v[f"{form}_P2"] = pair[0], pair[1]  # as set, not recomputed from the roots
+            return v
+        if name[:-1] in ("MDL_A", "CL_A"):
+            self._fill_poles(v, (name.split("_")[0],))
+        return v
+
+    # -- building what flies ------------------------------------------------------------------
+    def build(self, v: Mapping[str, float]) -> Applied:
+        """What the values fly; ParamError with the core's reason if they do not."""
+        ts = self.ts_s
+        output = _OUTPUT_NAMES[int(v["OUT_MODE"])]
+        rho = (self._rho1, self._rho1 * v["MDL_A1"], self._rho1 * v["MDL_A2"])
+        b0 = sum(rho) if self._unity_dc else self._base_spec.model_numerator
+        try:
+            spec: DesignSpec = replace(
+                self._base_spec,
+                ts_s=ts,
+                rho=rho,
+                closed_loop_den=(v["CL_A1"], v["CL_A2"]),
+                ndo_gain=v["NDO_L"],
+                model_numerator=b0,
+            )
+            design = design_controller(spec)
+            inner = InnerLoopConfig(
+                output=output,
+                tau_s=(v["TAU_R"], v["TAU_P"], v["TAU_Y"]),
+                omega_n_rad_s=(v["WN_R"], v["WN_P"], v["WN_Y"]),
+                zeta=(v["ZETA_R"], v["ZETA_P"], v["ZETA_Y"]),
+                rate_limit_rad_s=v["RATE_LIM"],
+                tilt_limit_rad=math.radians(v["TILT_LIM_DEG"]),
+                delay_s=v["DELAY_S"],
+            )
+            setup = output_setup(
+                output, inner, ts, vehicle=self.pset.controller_vehicle, u_scale=v["U_LIM"],
+                u_limit=(v["U_LIM"],) * 3 if output == "actuator" else None, hover_thrust=v["THR_HOVER"],
+            )
+            kw = {
+                "u_limit": setup.u_limit,
+                "disturbance": "ndo" if v["NDO_ON"] else "none",
+                "delay_samples": inner.delay_samples(ts) if output != "actuator" else 0,
+                "attitude_filter_s": v["ATT_FILT_S"],
+            }
+            self._controller().retuned(design, setup.model, **kw)  # type: ignore[arg-type]  # the checks
+        except (ControlError, ValueError) as exc:
+            raise ParamError(str(exc).split("\n")[0]) from None
+        env_tilt = math.radians(v["ENV_TILT_DEG"])
+        ref = (math.radians(v["REF_ROLL"]), math.radians(v["REF_PITCH"]), math.radians(v["REF_YAW"]))
+        if max(abs(ref[0]), abs(ref[1])) > 0.8 * env_tilt:
+            raise ParamError(f"reference tilt beyond 80 % of the envelope's {v['ENV_TILT_DEG']:g}°")
+
+        def recipe(old: AttitudeController) -> AttitudeController:
+            return old.retuned(design, setup.model, **kw)  # type: ignore[arg-type]
+
+        changed = tuple(n for n in self.table.names if v[n] != self._flown.get(n))
+        return Applied(
+            setup=setup,
+            recipe=recipe,
+            envelope=Envelope(env_tilt, math.radians(v["ENV_RATE_DEG"]), math.radians(v["ENV_ERR_DEG"])),
+            hover_thrust=v["THR_HOVER"],
+            reference_offset_rad=ref,
+            stale_s=v["STALE_S"],
+            telemetry_hz=v["TLM_RATE_HZ"],
+            changed=changed,
+        )
+
+    # -- the table's validator and the caller's side --------------------------------------------
+    def _validate(self, name: str, value: float) -> str | None:
+        try:
+            self._pending = self._check(name, value)
+        except ParamError as exc:
+            self._pending = None
+            self.last_refusal = str(exc)
+            return str(exc).removeprefix(f"{name}: ")
+        return None
+
+    def _check(self, name: str, value: float) -> tuple[dict[str, float], Applied | None]:
+        if name in NOT_IN_FLIGHT and self._in_control() and value != self._flown[name]:
+            raise ParamError(f"{name}: cannot change while in control (not bumpless); hand back first")
+        if name == "OUT_MODE" and _OUTPUT_NAMES[int(value)] not in self._allowed_outputs:
+            raise ParamError(f"OUT_MODE: {_OUTPUT_NAMES[int(value)]} output is not available on this vehicle")
+        if name == "TUNE_HOLD":
+            v = dict(self._flown)
+            v["TUNE_HOLD"] = value
+            if value or not self._held:
+                return v, None
+            held, self._held = self._held, {}
+            v.update(held)
+            v["TUNE_HOLD"] = 0.0
+            try:
+                return v, self.build(v)
+            except ParamError as exc:
+                for n in held:  # all or nothing: the table shows the values flown again
+                    self.table.store(n, self._flown[n])
+                self.reverted = sorted(held)
+                raise ParamError(f"TUNE_HOLD: held changes to {', '.join(sorted(held))} refused: {exc}") from None
+        v = self._with_change(name, value)
+        if self.table["TUNE_HOLD"]:
+            return v, None
+        return v, self.build(v)
+
+    def accept(self, name: str) -> tuple[Applied | None, list[str]]:
+        """After the table accepted a set of ``name``: what to apply (None while sets are held) and the
+        other names whose value changed with it (the design's other form), already stored."""
+        pending, self._pending = self._pending, None
+        if pending is None:
+            return None, []
+        v, applied = pending
+        dependents: list[str] = []
+        for n in self.table.names:
+            if n in (name, "TUNE_HOLD"):
+                continue
+            current = self._held.get(n, self._flown[n]) if applied is None else self._flown[n]
+            if v[n] != current or (applied is not None and v[n] != self.table[n]):
+                dependents.append(n)
+        if applied is None:  # held: remember them all, show them, fly nothing yet
+            if name != "TUNE_HOLD":
+                for n in (name, *dependents):
+                    self._held[n] = v[n]
+        else:
+            for n in self.table.names:
+                if n != "TUNE_HOLD":
+                    self._flown[n] = v[n]
+        for n in dependents:
+            self.table.store(n, v[n])
+        return applied, dependents
+
+    @property
+    def flown(self) -> dict[str, float]:
+        return dict(self._flown)
+
+    @property
+    def held(self) -> dict[str, float]:
+        return dict(self._held)
+
+    def differences(self, base: Mapping[str, float]) -> dict[str, tuple[float, float]]:
+        """Names whose value flown differs from ``base``: (base, flown)."""
+        return {n: (base[n], self._flown[n]) for n in self._flown if n in base and base[n] != self._flown[n]}
