@@ -36,8 +36,8 @@ __all__ = [
     "InnerLoopConfig",
     "LimitsConfig",
     "ParamSet",
-    "load_param_set",
     "is_shipped",
+    "load_param_set",
     "resolve_param_path",
     "shipped_sets",
 ]

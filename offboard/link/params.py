@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import math
 import struct
-
-import numpy as np
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from typing import Literal
+
+import numpy as np
 
 from offboard.errors import OffboardError
 from offboard.link.mavlink import MAVLinkMessage, mavlink

@@ -201,7 +201,7 @@ class Tuner:
             v[f"{form}_P1"], v[f"{form}_P2"] = pair[0], pair[1]  # as set, not recomputed from the roots
             return v
         if name[:-1] in ("MDL_A", "CL_A"):
-            self._fill_poles(v, (name.split("_")[0],))
+            self._fill_poles(v, (name.split("_", maxsplit=1)[0],))
         return v
 
     # -- building what flies ------------------------------------------------------------------

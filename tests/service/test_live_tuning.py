@@ -49,7 +49,7 @@ def fetch_all(v: Vehicle, timeout: float = 4.0) -> dict[str, Any]:
         if m.get_srcComponent() == COMPID:
             got[int(m.param_index)] = m
             count = int(m.param_count)
-    assert count is not None and len(got) == count, f"{len(got)} of {count} parameters"  # noqa: PT018
+    assert count is not None and len(got) == count, f"{len(got)} of {count} parameters"
     return {m.param_id: m for m in got.values()}
 
 
