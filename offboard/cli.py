@@ -208,6 +208,16 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="where live-tuned values of a shipped preset are kept "
                       "(default $XDG_STATE_HOME/offboard/NAME.tuned.toml)")
     live.add_argument("--no-persist", action="store_true", help="do not write live-tuned values anywhere")
+    live.add_argument("--tlog", type=Path, metavar="FILE",
+                      help="record every MAVLink frame sent and received (QGroundControl/MAVProxy .tlog format)")
+
+    plot = sub.add_parser(
+        "plot",
+        help="draw a recorded flight (offboard run --tlog FILE): attitude, reference and the NDO's estimate",
+    )
+    plot.add_argument("tlog", type=Path, metavar="FILE.tlog")
+    plot.add_argument("--out", type=Path, help="PNG to write (default: FILE.png beside the record)")
+    plot.add_argument("--json", action="store_true", help="print a summary of the record as JSON on stdout")
 
     ident = sub.add_parser(
         "identify",
@@ -553,6 +563,7 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         tune_state=getattr(args, "tune_state", None),
         resume_params=getattr(args, "resume_params", False),
         persist=not getattr(args, "no_persist", False),
+        tlog=getattr(args, "tlog", None),
     )
     return pset, config
 
@@ -636,6 +647,21 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from offboard.experiments.flight_record import plot_flight, read_flight
+
+    rec = read_flight(args.tlog)
+    out = plot_flight(rec, args.out or args.tlog.with_suffix(".png"), title=args.tlog.name)
+    summary = rec.summary() | {"figure": str(out)}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        pk = summary["peak_abs_deg"]
+        print(f"{summary['attitude_samples']} ATTITUDE and {summary['controller_samples']} OFB_CTL samples; "
+              f"peak |roll| {pk['roll']:.2f} deg, |pitch| {pk['pitch']:.2f} deg -> {out}")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _build_parser()
     args = parser.parse_args(argv)
@@ -650,6 +676,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_run(args)
         if args.command == "identify":
             return _cmd_identify(args)
+        if args.command == "plot":
+            return _cmd_plot(args)
         return _cmd_design(args)
     except OffboardError as exc:
         print(f"offboard {args.command}: error: {exc}", file=sys.stderr)

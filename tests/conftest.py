@@ -73,8 +73,9 @@ class UdpRelay:
         self.service_port = free_port()
         self.loss, self.dup, self.jitter_s, self.loss_up = loss, dup, jitter_s, loss_up
         self.rng = random.Random(seed)
-        self.counts = {"dropped": 0, "duplicated": 0, "passed": 0}
+        self.counts = {"dropped": 0, "duplicated": 0, "passed": 0, "from_service": 0, "to_service": 0}
         self._queue: list[tuple[float, int, bytes]] = []
+        self.to_service_log: list[tuple[float, bytes]] = []  # (monotonic time, datagram) passed to the service
         self._n = 0
         self._bridge_addr: tuple[str, int] | None = None
         self._stop = threading.Event()
@@ -89,6 +90,8 @@ class UdpRelay:
                 _, _, data = heapq.heappop(self._queue)
                 with contextlib.suppress(OSError):
                     self.service_side.sendto(data, ("127.0.0.1", self.service_port))
+                    self.counts["to_service"] += 1
+                    self.to_service_log.append((time.monotonic(), data))
             wait = max(0.0, min(0.01, self._queue[0][0] - now)) if self._queue else 0.01
             ready, _, _ = select.select(socks, [], [], wait)
             for s in ready:
@@ -108,7 +111,10 @@ class UdpRelay:
                         t = time.monotonic() + self.rng.uniform(0.0, self.jitter_s)
                         heapq.heappush(self._queue, (t, self._n, data))
                     self.counts["passed"] += 1
-                elif self._bridge_addr is not None:
+                elif s is self.service_side:
+                    self.counts["from_service"] += 1
+                    if self._bridge_addr is None:
+                        continue
                     if self.rng.random() < self.loss_up:
                         self.counts["dropped"] += 1
                         continue

@@ -102,6 +102,7 @@ class Link:
         self.codec = codec
         self._on_message = on_message
         self._parsers: dict[object, Parser] = {}
+        self.recorder: Callable[[bytes, bool], None] | None = None  # (frame, sent?) for a flight record
         self._udp: asyncio.DatagramTransport | None = None
         self._udp_peers: dict[Peer, float] = {}
         self._tcp_server: asyncio.Server | None = None
@@ -195,17 +196,20 @@ class Link:
         self.send_bytes(self.codec.encode(msg))
 
     def send_bytes(self, data: bytes) -> None:
+        delivered = False
         if self._serial is not None:
             try:
                 self._serial.write(data)
                 self.bytes_sent += len(data)
+                delivered = True
             except Exception:  # a full output buffer or an unplugged port: drop, never block the loop
                 self.send_errors += 1
-        if self._udp is not None:
+        if self._udp is not None and not self._udp.is_closing():
             for peer in list(self._udp_peers):
                 try:
                     self._udp.sendto(data, peer)
                     self.bytes_sent += len(data)
+                    delivered = True
                 except OSError:
                     self.send_errors += 1
         for key, w in list(self._tcp_writers.items()):
@@ -217,6 +221,9 @@ class Link:
                 continue
             w.write(data)
             self.bytes_sent += len(data)
+            delivered = True
+        if delivered and self.recorder is not None:
+            self.recorder(data, True)  # the flight record holds what left, once however many peers
 
     # -- receiving ---------------------------------------------------------------------------
     def _feed(self, peer: object, data: bytes, datagram: bool = False) -> None:
@@ -224,6 +231,8 @@ class Link:
         if parser is None:
             parser = self._parsers[peer] = Parser()
         for msg in parser.feed(data, datagram=datagram):
+            if self.recorder is not None:
+                self.recorder(bytes(msg.get_msgbuf()), False)
             try:
                 self._on_message(self, msg)
             except Exception:  # a handler bug must not kill the link

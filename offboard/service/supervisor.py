@@ -58,6 +58,7 @@ from offboard.link.flavours import (
 from offboard.link.mavlink import mavlink
 from offboard.link.params import ParamError
 from offboard.link.session import AutopilotSession
+from offboard.link.tlog import TlogWriter
 from offboard.service.flight import Envelope, FlightLoop
 from offboard.service.live import LiveParams
 from offboard.service.modes import OutputSetup, output_setup
@@ -109,6 +110,7 @@ class RunConfig:
     tune_state: Path | None = None  # where tuned values go for a shipped preset (None: the default)
     resume_params: bool = False  # apply the tuned values stored at the last run
     persist: bool = True  # write accepted changes (live tuning) to the parameter or state file
+    tlog: Path | None = None  # flight record of every frame sent and received
 
 
 Mission = Callable[["Supervisor"], Awaitable[None]]
@@ -145,6 +147,9 @@ class Supervisor:
         path, no timer between the two); a crash of either task ends the group, and the vehicle's
         own failsafe takes over from a silent companion.
         """
+        tlog = TlogWriter(self.config.tlog) if self.config.tlog is not None else None
+        if tlog is not None:
+            self.session.link.recorder = tlog.record
         await self.session.open(heartbeats=False)
         try:
             async with asyncio.TaskGroup() as group:
@@ -156,6 +161,9 @@ class Supervisor:
             raise eg.exceptions[0] from None
         finally:
             await self.session.close()
+            if tlog is not None:
+                tlog.close()
+                print(f"flight record: {tlog.sent} frames sent, {tlog.received} received -> {tlog.path}", flush=True)
 
     async def _fly(self) -> int:
         unsub: list[object] = []

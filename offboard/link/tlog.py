@@ -1,0 +1,48 @@
+"""A flight record in the ``.tlog`` format of QGroundControl and MAVProxy: every MAVLink frame sent or
+received, each after an 8-byte big-endian timestamp (µs since the Unix epoch). pymavlink reads it
+(``mavutil.mavlink_connection("x.tlog")``, ``mavlogdump.py``, MAVExplorer).
+
+Frames are written to a buffered file from the datagram path (no syscall per frame; the buffer goes
+to disk every 64 kB and at :meth:`close`), so recording costs the control loop a memory copy.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from pathlib import Path
+from typing import BinaryIO
+
+__all__ = ["TlogWriter"]
+
+_STAMP = struct.Struct(">Q")
+
+
+class TlogWriter:
+    """Appends frames to ``path`` (created or truncated); counts what it wrote in each direction."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._f: BinaryIO | None = open(path, "wb", buffering=1 << 16)  # noqa: SIM115 (closed in close())
+        self.sent = 0
+        self.received = 0
+
+    def record(self, frame: bytes, sent: bool) -> None:
+        f = self._f
+        if f is None:
+            return
+        f.write(_STAMP.pack(int(time.time() * 1e6)))
+        f.write(frame)
+        if sent:
+            self.sent += 1
+        else:
+            self.received += 1
+
+    def flush(self) -> None:
+        if self._f is not None:
+            self._f.flush()
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
