@@ -208,6 +208,10 @@ def _build_parser() -> argparse.ArgumentParser:
                       help="where live-tuned values of a shipped preset are kept "
                       "(default $XDG_STATE_HOME/offboard/NAME.tuned.toml)")
     live.add_argument("--no-persist", action="store_true", help="do not write live-tuned values anywhere")
+    live.add_argument("--mqtt", metavar="URL", help="JSON telemetry to an MQTT broker, mqtt://HOST:PORT "
+                      "(topics offboard/SYSID/telemetry and /status)")
+    live.add_argument("--mqtt-reference", action="store_true",
+                      help="with --mqtt: take reference offsets from offboard/SYSID/reference (inside the envelope)")
     live.add_argument("--tlog", type=Path, metavar="FILE",
                       help="record every MAVLink frame sent and received (QGroundControl/MAVProxy .tlog format)")
 
@@ -523,6 +527,12 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
 
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
     parse_url(args.connect)
+    if getattr(args, "mqtt", None) is not None:
+        from offboard.service.mqtt import parse_mqtt_url
+
+        parse_mqtt_url(args.mqtt)
+    if getattr(args, "mqtt_reference", False) and getattr(args, "mqtt", None) is None:
+        raise UsageError("--mqtt-reference needs --mqtt URL")
     if args.arm and not args.engage:
         raise UsageError("--arm needs --engage (in attach mode the pilot arms)")
     if args.takeoff is not None and not args.arm:
@@ -564,6 +574,8 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         resume_params=getattr(args, "resume_params", False),
         persist=not getattr(args, "no_persist", False),
         tlog=getattr(args, "tlog", None),
+        mqtt=getattr(args, "mqtt", None),
+        mqtt_reference=getattr(args, "mqtt_reference", False),
     )
     return pset, config
 

@@ -62,6 +62,7 @@ from offboard.link.tlog import TlogWriter
 from offboard.service.flight import Envelope, FlightLoop
 from offboard.service.live import LiveParams
 from offboard.service.modes import OutputSetup, output_setup
+from offboard.service.mqtt import MqttLink
 from offboard.service.param_store import TuneStore
 from offboard.service.reference import Reference
 from offboard.service.telemetry import Telemetry
@@ -111,6 +112,8 @@ class RunConfig:
     resume_params: bool = False  # apply the tuned values stored at the last run
     persist: bool = True  # write accepted changes (live tuning) to the parameter or state file
     tlog: Path | None = None  # flight record of every frame sent and received
+    mqtt: str | None = None  # mqtt://HOST:PORT: JSON telemetry per vehicle sysid
+    mqtt_reference: bool = False  # take reference offsets from offboard/SYSID/reference
 
 
 Mission = Callable[["Supervisor"], Awaitable[None]]
@@ -134,6 +137,7 @@ class Supervisor:
         self.stale_s = config.stale_s  # live-tunable (STALE_S)
         self.live: LiveParams | None = None
         self.telemetry: Telemetry | None = None
+        self.mqtt: MqttLink | None = None
 
     # -- public ---------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -173,6 +177,7 @@ class Supervisor:
             await self._measure_rate_and_carry_design()
             self._start_live()
             persist = asyncio.create_task(self.live.persist_forever()) if self.live is not None else None
+            mqtt_task = asyncio.create_task(self.mqtt.run(), name="mqtt") if self.mqtt is not None else None
             try:
                 if self.config.engage:
                     await self._engage()
@@ -180,6 +185,8 @@ class Supervisor:
                     return await self._watch()
                 return await self._run_mission(self.mission)
             finally:
+                if mqtt_task is not None and self.mqtt is not None:
+                    await self.mqtt.close(mqtt_task)
                 if persist is not None:
                     persist.cancel()
                     with contextlib.suppress(asyncio.CancelledError):
@@ -438,6 +445,14 @@ class Supervisor:
             self.session, loop, tuner, compid=self.session.link.codec.mav.srcComponent, telemetry=self.telemetry,
             store=store, on_applied=lambda a: setattr(self, "stale_s", a.stale_s),
         )
+        if cfg.mqtt is not None:
+            self.mqtt = MqttLink(
+                cfg.mqtt, lambda: self.session.link.codec.sysid,
+                reference=self._mqtt_reference if cfg.mqtt_reference else None,
+                status=lambda: {"in_control": loop.in_control, "mode": self.session.mode,
+                                "samples": loop.stats.samples},
+            )
+            self.telemetry.also = self.mqtt.publish_step
         log.info("parameter server: %d parameters at component %d", len(tuner.table),
                  self.session.link.codec.mav.srcComponent)
         if store is None:
@@ -453,6 +468,22 @@ class Supervisor:
         elif stored:
             print(f"{len(stored)} tuned value(s) in {store.path} not applied (--resume-params applies them)",
                   flush=True)
+
+    def _mqtt_reference(self, roll_deg: float, pitch_deg: float, yaw_deg: float) -> str | None:
+        """A reference offset from MQTT, bounded like REF_* (80 % of the tilt envelope); None if applied."""
+        live = self.live
+        assert live is not None
+        table = live.tuner.table
+        limit = 0.8 * table["ENV_TILT_DEG"]
+        if max(abs(roll_deg), abs(pitch_deg)) > limit or abs(yaw_deg) > 180.0:
+            return f"reference ({roll_deg:g}, {pitch_deg:g}, {yaw_deg:g}) deg beyond the envelope (tilt {limit:g} deg)"
+        try:
+            for name, value in (("REF_ROLL", roll_deg), ("REF_PITCH", pitch_deg), ("REF_YAW", yaw_deg)):
+                table.set(name, value)
+                live.server.announce(name)
+        except ParamError as exc:
+            return str(exc)
+        return None
 
     # -- 4. engage --------------------------------------------------------------------------
     async def _set_mode(self, name: str, timeout_s: float | None = None) -> None:
