@@ -49,7 +49,7 @@ class LiveParams:
         self.base = dict(tuner.flown)  # the file's values: what persistence compares against
         self.server = ParamServer(tuner.table, session.send, lambda: session.link.codec.sysid, compid)
         self.server.after_refusal = self._refused
-        tuner.table.on_change(self._changed)
+        tuner.listener = self._changed
         self._unsub = [
             session.subscribe_any("PARAM_REQUEST_LIST", self.server.on_request_list),
             session.subscribe_any("PARAM_REQUEST_READ", self.server.on_request_read),
@@ -63,8 +63,7 @@ class LiveParams:
             u()
 
     # -- a set accepted / refused ----------------------------------------------------------
-    def _changed(self, name: str, value: float) -> None:
-        applied, dependents = self.tuner.accept(name)
+    def _changed(self, name: str, value: float, applied: Applied | None, dependents: list[str]) -> None:
         for n in dependents:
             self.server.announce(n)
         if applied is None:
@@ -113,17 +112,8 @@ class LiveParams:
         if unknown:
             lines.append(f"unknown tuned names ignored: {', '.join(unknown)}")
         values = {k: v for k, v in values.items() if k in table and k not in NOT_PERSISTED}
-        if not values:
-            return lines
-        order = [k for k in values if not k.startswith(("MDL_P", "CL_P"))]  # the coefficients say it all
-        table.set("TUNE_HOLD", 1)
-        try:
-            for k in order:
-                table.set(k, values[k])
-        finally:
-            table.set("TUNE_HOLD", 0)
-        for k in order:
-            lines.append(f"resumed {k}: {self.base[k]:g} -> {table[k]:g}")
+        if values:
+            lines += [f"resumed {line}" for line in self.tuner.apply_all(values)]
         return lines
 
     async def persist_forever(self) -> None:

@@ -15,13 +15,15 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from offboard.control.controller import AttitudeController
+from offboard.control.errors import DesignError, ParameterError
 from offboard.control.model import AttitudeLoopModel, PlantModel, RateLoopModel, TorqueModel, Vec3
-from offboard.control.params import InnerLoopConfig
+from offboard.control.params import InnerLoopConfig, ParamSet
 from offboard.control.vehicle import VehicleParams
 from offboard.errors import UsageError
 from offboard.service.output import ActuatorOutput, AttitudeOutput, OutputEncoder, RatesOutput
 
-__all__ = ["OUTPUT_MODES", "OutputSetup", "output_setup"]
+__all__ = ["OUTPUT_MODES", "OutputSetup", "flight_controller", "output_setup"]
 
 OUTPUT_MODES = ("actuator", "rates", "attitude")
 
@@ -75,3 +77,26 @@ def output_setup(
             u_limit or (u_scale, u_scale, u_scale),
         )
     raise UsageError(f"output mode must be one of {', '.join(OUTPUT_MODES)}, got {name!r}")
+
+
+def flight_controller(
+    pset: ParamSet, output: str, ts_s: float, hover_thrust: float
+) -> tuple[OutputSetup, AttitudeController]:
+    """The setup and the controller ``pset`` flies in ``output`` mode at ``ts_s`` (DesignError if it cannot)."""
+    sat = pset.limits.saturation[0]
+    setup = output_setup(
+        output, pset.inner_loop, ts_s, vehicle=pset.controller_vehicle,
+        u_scale=sat if math.isfinite(sat) else 24.0, hover_thrust=hover_thrust,
+    )
+    try:
+        ctl = AttitudeController(
+            pset.design_at(ts_s),
+            setup.model,
+            u_limit=setup.u_limit,
+            d_hat_bound_rad_s2=pset.limits.d_hat_bound_rad_s2,
+            delay_samples=pset.inner_loop.delay_samples(ts_s) if output != "actuator" else 0,
+            attitude_filter_s=pset.attitude_filter_s,
+        )
+    except (DesignError, ParameterError) as exc:
+        raise DesignError(f"the design cannot fly at {1.0 / ts_s:.1f} Hz: {exc}") from None
+    return setup, ctl

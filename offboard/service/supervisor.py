@@ -33,7 +33,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from offboard.control.controller import AttitudeController
-from offboard.control.errors import DesignError, ParameterError
 from offboard.control.params import ParamSet
 from offboard.errors import (
     ArmError,
@@ -61,7 +60,7 @@ from offboard.link.session import AutopilotSession
 from offboard.link.tlog import TlogWriter
 from offboard.service.flight import Envelope, FlightLoop
 from offboard.service.live import LiveParams
-from offboard.service.modes import OutputSetup, output_setup
+from offboard.service.modes import OutputSetup, flight_controller
 from offboard.service.mqtt import MqttLink
 from offboard.service.param_store import TuneStore
 from offboard.service.reference import Reference
@@ -344,29 +343,7 @@ class Supervisor:
 
     # -- 3. rate and design -----------------------------------------------------------------
     def _build_setup(self, ts_s: float, hover: float) -> tuple[OutputSetup, AttitudeController]:
-        p = self.pset
-        u_scale = p.limits.saturation[0] if math.isfinite(p.limits.saturation[0]) else 24.0
-        setup = output_setup(
-            self.config.output,
-            p.inner_loop,
-            ts_s,
-            vehicle=p.controller_vehicle,
-            u_scale=u_scale,
-            hover_thrust=hover,
-        )
-        try:
-            design = p.design_at(ts_s)
-            ctl = AttitudeController(
-                design,
-                setup.model,
-                u_limit=setup.u_limit,
-                d_hat_bound_rad_s2=p.limits.d_hat_bound_rad_s2,
-                delay_samples=p.inner_loop.delay_samples(ts_s) if self.config.output != "actuator" else 0,
-                attitude_filter_s=p.attitude_filter_s,
-            )
-        except (DesignError, ParameterError) as exc:
-            raise DesignError(f"the design cannot fly at {1.0 / ts_s:.1f} Hz: {exc}") from None
-        return setup, ctl
+        return flight_controller(self.pset, self.config.output, ts_s, hover)
 
     def _build_loop(self, ts_s: float, vertical: VerticalLoop) -> FlightLoop:
         setup, ctl = self._build_setup(ts_s, vertical.hover_thrust)

@@ -26,11 +26,11 @@ from offboard.control.controller import AttitudeController
 from offboard.control.design import ControllerDesign, DesignSpec, design_controller
 from offboard.control.errors import ControlError
 from offboard.control.params import InnerLoopConfig, ParamSet
-from offboard.link.params import Flavour, ParamError, ParamSpec, ParamTable
+from offboard.link.params import Flavour, ParamError, ParamSpec, ParamTable, shortest_float32
 from offboard.service.flight import Envelope
 from offboard.service.modes import OutputSetup, output_setup
 
-__all__ = ["NOT_IN_FLIGHT", "OUTPUT_CODES", "Recipe", "Tuner"]
+__all__ = ["NOT_IN_FLIGHT", "OUTPUT_CODES", "Recipe", "Tuner", "offline_tuner"]
 
 OUTPUT_CODES = {"rates": 0, "attitude": 1, "actuator": 2}
 _OUTPUT_NAMES = {v: k for k, v in OUTPUT_CODES.items()}
@@ -178,6 +178,14 @@ class Tuner:
         self.reverted: list[str] = []  # set when a TUNE_HOLD release was refused: shown flown again
         self.last_refusal: str | None = None
         self.build(self._flown)  # the starting point must be a design that flies
+        # accepted sets: accept() here, then the listener (the live service) applies what changed
+        self.listener: Callable[[str, float, Applied | None, list[str]], None] | None = None
+        self.table.on_change(self._on_table_change)
+
+    def _on_table_change(self, name: str, value: float) -> None:
+        applied, dependents = self.accept(name)
+        if self.listener is not None:
+            self.listener(name, value, applied, dependents)
 
     # -- the two forms of the design ----------------------------------------------------------
     def _fill_poles(self, v: dict[str, float], forms: tuple[str, ...] = ("MDL", "CL")) -> None:
@@ -332,6 +340,51 @@ class Tuner:
     def held(self) -> dict[str, float]:
         return dict(self._held)
 
+    def apply_all(self, values: Mapping[str, float]) -> list[str]:
+        """Set many values at once (held, then released: all applied or none, ParamError with the reason).
+        Of a design pair given in both forms the poles are taken when they are two real poles (they are
+        what a user edits), else the coefficients. Lines that say what changed."""
+        table = self.table
+        # a value as it came back through float32 or a file's 6 decimals (MAVProxy's "%f"; pymavlink's
+        # own mindelta is 1e-6) is no change
+        def same(k: str) -> bool:
+            old, new = self._flown[k], values[k]
+            return new == shortest_float32(old) or abs(new - old) <= 1e-6 + 1e-6 * abs(old)
+
+        names = [k for k in values if k != "TUNE_HOLD" and not (k in table and same(k))]
+        for form in ("MDL", "CL"):  # one form per pair: the poles when they are real poles, else the coefficients
+            poles = [values.get(f"{form}_P1", 0.0), values.get(f"{form}_P2", 0.0)]
+            drop = f"{form}_A" if all(p < 0 for p in poles) else f"{form}_P"
+            names = [k for k in names if not k.startswith(drop)]
+        unknown = [k for k in names if k not in table]
+        if unknown:
+            raise ParamError(f"no parameter(s) {', '.join(sorted(unknown))}")
+        before = self.flown
+        table.set("TUNE_HOLD", 1)
+        try:
+            for k in names:
+                table.set(k, values[k])
+            table.set("TUNE_HOLD", 0)
+        except ParamError:
+            self._held.clear()
+            for k in table.names:  # nothing of it stays, not even in the table's view
+                table.store(k, before[k])
+            table.store("TUNE_HOLD", 0)
+            raise
+        return [f"{k}: {before[k]:g} -> {table[k]:g}" for k in names if table[k] != before[k]]
+
     def differences(self, base: Mapping[str, float]) -> dict[str, tuple[float, float]]:
         """Names whose value flown differs from ``base``: (base, flown)."""
         return {n: (base[n], self._flown[n]) for n in self._flown if n in base and base[n] != self._flown[n]}
+
+
+def offline_tuner(pset: ParamSet, output: str, rate_hz: float, flavour: Flavour) -> Tuner:
+    """The table `offboard run` would serve for ``pset`` at ``rate_hz``, without a vehicle (params export/import)."""
+    from offboard.service.modes import flight_controller
+
+    ts = 1.0 / rate_hz
+    hover = 0.5
+    _, ctl = flight_controller(pset, output, ts, hover)
+    return Tuner(pset, ctl.design, ts_s=ts, output=output, flavour=flavour, hover_thrust=hover,
+                 envelope=Envelope(), stale_s=0.5, rate_hz=rate_hz, in_control=lambda: False,
+                 controller=lambda: ctl)
