@@ -83,6 +83,15 @@ class LiveParams:
             self._on_applied(applied)
         self._dirty.set()
 
+    def replace_tuner(self, tuner: Tuner) -> None:
+        """The table carried to a new rate (same names and order): serve it, and tell the ground station
+        every value (the per-sample ones changed)."""
+        self.tuner = tuner
+        self.server.table = tuner.table
+        tuner.listener = self._changed
+        for n in tuner.table.names:
+            self.server.announce(n)
+
     def _refused(self) -> None:
         reverted, self.tuner.reverted = self.tuner.reverted, []
         for n in reverted:

@@ -65,7 +65,7 @@ from offboard.service.mqtt import MqttLink
 from offboard.service.param_store import TuneStore
 from offboard.service.reference import Reference
 from offboard.service.telemetry import Telemetry
-from offboard.service.tuning import Tuner
+from offboard.service.tuning import Applied, Tuner
 from offboard.service.vertical import ThrustConvention, VerticalLoop
 
 __all__ = ["RunConfig", "Supervisor"]
@@ -137,6 +137,7 @@ class Supervisor:
         self.live: LiveParams | None = None
         self.telemetry: Telemetry | None = None
         self.mqtt: MqttLink | None = None
+        self._rate_task: asyncio.Task[None] | None = None
 
     # -- public ---------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -414,13 +415,12 @@ class Supervisor:
             stale_s=cfg.stale_s,
             rate_hz=self.measured_rate_hz or 1.0 / loop.controller.ts_s,
             in_control=lambda: loop.in_control,
-            controller=lambda: loop.controller,
             telemetry_hz=cfg.telemetry_hz,
         )
         store = TuneStore(self.pset, cfg.tune_state) if cfg.persist else None
         self.live = live = LiveParams(
             self.session, loop, tuner, compid=self.session.link.codec.mav.srcComponent, telemetry=self.telemetry,
-            store=store, on_applied=lambda a: setattr(self, "stale_s", a.stale_s),
+            store=store, on_applied=self._applied,
         )
         if cfg.mqtt is not None:
             self.mqtt = MqttLink(
@@ -445,6 +445,52 @@ class Supervisor:
         elif stored:
             print(f"{len(stored)} tuned value(s) in {store.path} not applied (--resume-params applies them)",
                   flush=True)
+
+    def _applied(self, applied: Applied) -> None:
+        self.stale_s = applied.stale_s
+        current = self.measured_rate_hz or 0.0
+        if abs(applied.rate_hz - current) > 0.005 * current and self._rate_task is None:
+            self._rate_task = asyncio.get_running_loop().create_task(self._change_rate(applied.rate_hz))
+
+    async def _change_rate(self, hz: float) -> None:
+        """CTL_RATE_HZ set while not in control: ask the stream for ``hz``, measure what comes, carry the
+        design there (continuous poles kept, as at start-up) and serve the carried table."""
+        loop, live = self.loop, self.live
+        assert loop is not None and live is not None
+        try:
+            await self._request_stream(M.MAVLINK_MSG_ID_ATTITUDE, hz, required=False)
+            loop.clock.restart_window()
+            await asyncio.sleep(1.3)
+            rate = loop.clock.rate_hz
+            why = None
+            if rate is None or not MIN_RATE_HZ <= rate <= MAX_RATE_HZ:
+                why = f"ATTITUDE came at {rate or 0:.1f} Hz"
+            elif loop.in_control:
+                why = "engaged meanwhile"
+            if why is None:
+                assert rate is not None
+                try:
+                    tuner = live.tuner.carried_to(rate)
+                    applied = tuner.build(tuner.flown)
+                except ParamError as exc:
+                    why = str(exc)
+            if why is not None or rate is None:
+                old = self.measured_rate_hz or hz
+                await self._request_stream(M.MAVLINK_MSG_ID_ATTITUDE, old, required=False)
+                live.tuner.table.store("CTL_RATE_HZ", old)
+                live.tuner.flown_store("CTL_RATE_HZ", old)
+                live.server.announce("CTL_RATE_HZ")
+                live.server.statustext(f"CTL_RATE_HZ {hz:g} refused: {why}; back to {old:.0f} Hz")
+                print(f"rate change to {hz:g} Hz refused: {why}", flush=True)
+                return
+            loop.replace_controller(applied.setup, applied.fresh())
+            live.replace_tuner(tuner)
+            self.measured_rate_hz = rate
+            msg = f"rate changed: ATTITUDE at {rate:.1f} Hz, design carried to T = {1000.0 / rate:.2f} ms"
+            print(msg, flush=True)
+            log.info(msg)
+        finally:
+            self._rate_task = None
 
     def _mqtt_reference(self, roll_deg: float, pitch_deg: float, yaw_deg: float) -> str | None:
         """A reference offset from MQTT, bounded like REF_* (80 % of the tilt envelope); None if applied."""

@@ -59,6 +59,10 @@ class SampleClock:
         self.last_ms = None
         self.dt_s = 0.0
 
+    def restart_window(self) -> None:
+        """Measure the rate afresh (the stream was asked for another rate)."""
+        self._times_ms.clear()
+
     def classify(self, time_boot_ms: int) -> SampleKind:
         """What the sample stamped ``time_boot_ms`` is; updates the clock for every new sample."""
         kind = self._kind(time_boot_ms)

@@ -20,10 +20,8 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
-import numpy as np
-
 from offboard.control.controller import AttitudeController
-from offboard.control.design import ControllerDesign, DesignSpec, design_controller
+from offboard.control.design import ControllerDesign, DesignSpec, design_controller, rediscretize
 from offboard.control.errors import ControlError
 from offboard.control.params import InnerLoopConfig, ParamSet
 from offboard.link.params import Flavour, ParamError, ParamSpec, ParamTable, shortest_float32
@@ -35,6 +33,7 @@ __all__ = ["NOT_IN_FLIGHT", "OUTPUT_CODES", "Recipe", "Tuner", "offline_tuner"]
 OUTPUT_CODES = {"rates": 0, "attitude": 1, "actuator": 2}
 _OUTPUT_NAMES = {v: k for k, v in OUTPUT_CODES.items()}
 NOT_IN_FLIGHT = frozenset({"OUT_MODE", "CTL_RATE_HZ"})  # not bumpless: refused while in control
+PER_SAMPLE = frozenset({"NDO_L", "MDL_A1", "MDL_A2", "CL_A1", "CL_A2"})  # meaningful only at one sampling time
 _POLE_PAIRS = {"MDL_P1": ("MDL", 0), "MDL_P2": ("MDL", 1), "CL_P1": ("CL", 0), "CL_P2": ("CL", 1)}
 _AXES = ("R", "P", "Y")
 
@@ -46,7 +45,10 @@ class Applied:
     """What an accepted change does: a new controller (and setup) for the loop, and the rest."""
 
     setup: OutputSetup
-    recipe: Recipe
+    recipe: Recipe  # the new controller, continuing from the one flying (same T)
+    fresh: Callable[[], AttitudeController]  # the new controller from rest (a new T)
+    rate_hz: float  # CTL_RATE_HZ: the ATTITUDE rate asked for
+    design: ControllerDesign
     envelope: Envelope
     hover_thrust: float
     reference_offset_rad: tuple[float, float, float]
@@ -56,12 +58,20 @@ class Applied:
 
 
 def _real_poles(monic: tuple[float, float], ts: float) -> tuple[float, float] | None:
-    """The pair of continuous poles (rad/s) of z² + a1 z + a2, if both roots are real and in (0, 1)."""
-    roots = np.roots([1.0, monic[0], monic[1]])
-    if np.max(np.abs(np.imag(roots))) > 1e-6 or not all(0.0 < r.real < 1.0 for r in roots):  # a double root: ~1e-8
+    """The pair of continuous poles (rad/s) of z² + a1 z + a2, if both roots are real and in (0, 1).
+
+    By the quadratic formula, with a (numerically) double root taken as exactly −a1/2: a double pole —
+    what the shipped designs use — would otherwise come back split by ~1e-6 (√ of the rounding error).
+    """
+    a1, a2 = monic
+    disc = a1 * a1 - 4.0 * a2
+    if disc < -1e-12:
         return None
-    s = sorted(math.log(float(r.real)) / ts for r in roots)
-    return (s[1], s[0])  # slower pole first
+    h = math.sqrt(max(disc, 0.0)) if disc > 1e-12 else 0.0
+    roots = ((-a1 + h) / 2.0, (-a1 - h) / 2.0)
+    if not all(0.0 < r < 1.0 for r in roots):
+        return None
+    return (math.log(roots[0]) / ts, math.log(roots[1]) / ts)  # slower pole first
 
 
 def _monic(poles: tuple[float, float], ts: float) -> tuple[float, float]:
@@ -110,7 +120,8 @@ class Tuner:
     """The service's live parameters over one flight configuration.
 
     ``ts_s`` is the sampling time flown (the design is held at it); ``in_control`` says whether a
-    change must be bumpless; ``controller`` is the one flying (its state is what a retune continues).
+    change must be bumpless; ``initial`` overrides starting values that do not depend on the rate
+    (a table carried to a new rate keeps what was tuned).
     """
 
     def __init__(
@@ -126,14 +137,13 @@ class Tuner:
         stale_s: float,
         rate_hz: float,
         in_control: Callable[[], bool],
-        controller: Callable[[], AttitudeController],
         telemetry_hz: float = 10.0,
         attitude_filter_s: float | None = None,
+        initial: Mapping[str, float] | None = None,
     ) -> None:
         self.pset = pset
         self.ts_s = ts_s
         self._in_control = in_control
-        self._controller = controller
         self._allowed_outputs = {output} if output == "actuator" else {"rates", "attitude"}
         spec = design.spec
         r1, r2, r3 = spec.rho
@@ -170,6 +180,9 @@ class Tuner:
             v[f"TAU_{a}"] = inner.tau_s[i]
             v[f"WN_{a}"] = inner.omega_n_rad_s[i]
             v[f"ZETA_{a}"] = inner.zeta[i]
+        for k, x in (initial or {}).items():
+            if k not in PER_SAMPLE and k in v:
+                v[k] = x
         self._fill_poles(v)
         self.table = ParamTable(_specs(v), flavour, validator=self._validate)
         self._flown: dict[str, float] = {n: self.table[n] for n in self.table.names}
@@ -248,7 +261,7 @@ class Tuner:
                 "delay_samples": inner.delay_samples(ts) if output != "actuator" else 0,
                 "attitude_filter_s": v["ATT_FILT_S"],
             }
-            self._controller().retuned(design, setup.model, **kw)  # type: ignore[arg-type]  # the checks
+            AttitudeController(design, setup.model, **kw)  # type: ignore[arg-type]  # the core's checks
         except (ControlError, ValueError) as exc:
             raise ParamError(str(exc).split("\n")[0]) from None
         env_tilt = math.radians(v["ENV_TILT_DEG"])
@@ -259,10 +272,16 @@ class Tuner:
         def recipe(old: AttitudeController) -> AttitudeController:
             return old.retuned(design, setup.model, **kw)  # type: ignore[arg-type]
 
+        def fresh() -> AttitudeController:
+            return AttitudeController(design, setup.model, **kw)  # type: ignore[arg-type]
+
         changed = tuple(n for n in self.table.names if v[n] != self._flown.get(n))
         return Applied(
             setup=setup,
             recipe=recipe,
+            fresh=fresh,
+            rate_hz=v["CTL_RATE_HZ"],
+            design=design,
             envelope=Envelope(env_tilt, math.radians(v["ENV_RATE_DEG"]), math.radians(v["ENV_ERR_DEG"])),
             hover_thrust=v["THR_HOVER"],
             reference_offset_rad=ref,
@@ -332,6 +351,10 @@ class Tuner:
             self.table.store(n, v[n])
         return applied, dependents
 
+    def flown_store(self, name: str, value: float) -> None:
+        """Record a value that the service itself set back (a refused rate change)."""
+        self._flown[name] = float(value)
+
     @property
     def flown(self) -> dict[str, float]:
         return dict(self._flown)
@@ -339,6 +362,23 @@ class Tuner:
     @property
     def held(self) -> dict[str, float]:
         return dict(self._held)
+
+    def carried_to(self, rate_hz: float) -> Tuner:
+        """This table at another sampling time: the design flown carried with z = e^{sT} (its continuous
+        poles and NDO bandwidth kept), every rate-independent value kept as tuned."""
+        v = self._flown
+        applied = self.build(v)
+        spec = rediscretize(applied.design.spec, 1.0 / rate_hz)
+        try:
+            design = design_controller(spec)
+        except ControlError as exc:
+            raise ParamError(f"CTL_RATE_HZ: the design cannot fly at {rate_hz:.1f} Hz: {exc}") from None
+        return Tuner(
+            self.pset, design, ts_s=1.0 / rate_hz, output=_OUTPUT_NAMES[int(v["OUT_MODE"])],
+            flavour=self.table.flavour, hover_thrust=v["THR_HOVER"], envelope=applied.envelope,
+            stale_s=v["STALE_S"], rate_hz=rate_hz, in_control=self._in_control, telemetry_hz=v["TLM_RATE_HZ"],
+            initial={k: x for k, x in v.items() if k != "CTL_RATE_HZ"},
+        )
 
     def apply_all(self, values: Mapping[str, float]) -> list[str]:
         """Set many values at once (held, then released: all applied or none, ParamError with the reason).
@@ -386,5 +426,4 @@ def offline_tuner(pset: ParamSet, output: str, rate_hz: float, flavour: Flavour)
     hover = 0.5
     _, ctl = flight_controller(pset, output, ts, hover)
     return Tuner(pset, ctl.design, ts_s=ts, output=output, flavour=flavour, hover_thrust=hover,
-                 envelope=Envelope(), stale_s=0.5, rate_hz=rate_hz, in_control=lambda: False,
-                 controller=lambda: ctl)
+                 envelope=Envelope(), stale_s=0.5, rate_hz=rate_hz, in_control=lambda: False)

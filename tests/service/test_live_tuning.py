@@ -238,3 +238,29 @@ def test_a_shipped_preset_is_never_written_its_tuned_values_go_to_the_state_file
     s.stop()
     assert preset.read_bytes() == before
     assert 'design = "rates"' in state.read_text() and "THR_HOVER = 0.45" in state.read_text()
+
+
+def test_the_sample_rate_changes_only_out_of_control_and_carries_the_design(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
+) -> None:
+    """Attached but not engaged: CTL_RATE_HZ 50 re-asks the stream, measures it and carries the design (NDO_L
+    becomes the same -20 rad/s observer at 20 ms); the pilot's switch then flies at 50 Hz; in control the
+    rate is refused."""
+    v = vehicle("--flavour", "px4")
+    s = service("--connect", v.url, "--configure", "--tune-state", str(tmp_path / "state.toml"))
+    s.wait_for(r"parameter server: \d+ parameters at component 191", 15)
+    v.gcs.target_system, v.gcs.target_component = 1, COMPID
+    assert set_param(v, "CTL_RATE_HZ", 50.0)[0] == pytest.approx(50.0)
+    s.wait_for(r"rate changed: ATTITUDE at (49|50|51)\.\d Hz, design carried to T = (19|20)\.\d+ ms", 5)
+    time.sleep(0.3)
+    params = fetch_all(v)
+    assert params["NDO_L"].param_value == pytest.approx(1 - math.exp(-20 * 0.02), rel=2e-2)
+    assert params["CL_P1"].param_value == pytest.approx(-4.0, rel=1e-3)  # continuous poles kept
+    v.gcs.target_component = 1
+    assert v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    assert v.command(176, 1, 6, 0) == 0  # the pilot switches to OFFBOARD
+    s.wait_for(r"in control: rates output at (49|50|51)\.\d Hz", 8)
+    v.gcs.target_component = COMPID
+    echoed, texts = set_param(v, "CTL_RATE_HZ", 100.0)
+    assert echoed == pytest.approx(50.0, rel=1e-2)  # the rate measured, refused: unchanged
+    assert any("while in control" in t for t in texts + statustexts(v, 0.3))
