@@ -164,3 +164,44 @@ def test_px4_attitude_mode_steps_and_kill_9_fires_px4s_offboard_loss_failsafe(gc
         assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     finally:
         s.kill()
+
+
+def test_px4_forwards_the_services_parameters_and_telemetry_to_its_gcs_link(gcs: Gcs, tmp_path: Path) -> None:
+    """Live tuning through PX4's own MAVLink forwarding: the ground station on 14550 lists the service's
+    parameters at component 191, sets NDO_L (echoed), is refused a destabilizing CL_A2 with the unchanged
+    value, and sees the DHAT_R telemetry."""
+    from pymavlink import mavparm
+
+    assert URL is not None
+    s = Service(["--connect", URL, "--engage", "--arm", "--takeoff", "5", "--configure",
+                 "--tune-state", str(tmp_path / "state.toml")])
+    try:
+        s.wait_for(r"in control", 120)
+        m = gcs.m
+        m.target_component = 191
+        gcs.drain()
+        m.mav.param_request_list_send(gcs.sysid, 191)
+        names: dict[str, Any] = {}
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and len(names) < 36:
+            p = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
+            if p is not None and p.get_srcComponent() == 191:
+                names[p.param_id] = p
+        assert {"NDO_L", "CL_A2", "TAU_R"} <= set(names), sorted(names)
+        assert mavparm.MAVParmDict().mavset(m, "NDO_L", 0.2, retries=3)
+        old = float(names["CL_A2"].param_value)
+        assert mavparm.MAVParmDict().mavset(m, "CL_A2", 1.5, retries=3)
+        m.mav.param_request_read_send(gcs.sysid, 191, b"CL_A2", -1)
+        p = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=3.0)
+        assert p is not None and float(p.param_value) == pytest.approx(old)
+        seen = set()
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and "DHAT_R" not in seen:
+            nv = m.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=1.0)
+            if nv is not None and nv.get_srcComponent() == 191:
+                seen.add(nv.name)
+        assert "DHAT_R" in seen
+        code, _ = s.stop(signal.SIGINT)
+        assert code == 0
+    finally:
+        s.kill()
