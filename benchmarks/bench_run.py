@@ -92,10 +92,17 @@ def bridge(flavour: str, *urls: str) -> subprocess.Popen[bytes]:
     return subprocess.Popen(args)
 
 
+SIM_PARAMS: list[tuple[str, float]] = []  # --sim-param NAME=VALUE: set on every bridge before flying
+
+
 def gcs(port: int) -> Any:
     m = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, dialect="ardupilotmega")
     m.wait_heartbeat(timeout=15)
     m.target_system, m.target_component = 1, 1
+    for name, value in SIM_PARAMS:
+        m.param_set_send(name, value)
+        ack = m.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
+        assert ack is not None and ack.param_id == name, f"the bridge did not take {name}"
     m.mav.command_long_send(1, 1, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 30, 20000, 0, 0, 0, 0, 0)
     return m
 
@@ -217,7 +224,13 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=100.0)
     ap.add_argument("--flavour", default="px4", choices=["px4", "ardupilot"])
     ap.add_argument("--out", type=Path, default=Path("bench-out"))
+    ap.add_argument("--sim-param", action="append", default=[], metavar="NAME=VALUE",
+                    help="a sim-bridge parameter for both flights, e.g. SIM_NOISE_ATT=0.1 SIM_NOISE_RATE=2 "
+                    "SIM_DELAY_S=0.02 (repeatable)")
     args = ap.parse_args()
+    for item in args.sim_param:
+        name, _, value = item.partition("=")
+        SIM_PARAMS.append((name.strip().upper(), float(value)))
     args.out.mkdir(parents=True, exist_ok=True)
     steps_file = args.out / "steps.csv"
     steps_file.write_text("t_s,roll_deg,pitch_deg,yaw_deg\n" + "".join(f"{t},{r},{p},0\n" for t, r, p in STEPS))

@@ -24,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from offboard.link.mavlink import MAVLinkMessage, mavlink
-from offboard.link.params import ParamError, ParamTable, param_id_str
+from offboard.link.params import ParamError, ParamTable, param_id_str, shortest_float32
 
 __all__ = ["ParamServer", "ParamServerStats"]
 
@@ -100,6 +100,8 @@ class ParamServer:
             return  # nothing to echo: the name is not ours
         try:
             value = self.table.decode_set(name, float(msg.param_value), int(msg.param_type))
+            if self.table.spec(name).kind == "float":
+                value = shortest_float32(value)  # the decimal the user typed, not its float32 (0.08, not 0.0799…)
             if not math.isfinite(value):
                 raise ParamError(f"{name}: {value!r} is not a finite number")
             self.table.set(name, value)  # a retried set of the value held validates and echoes the same

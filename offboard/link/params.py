@@ -168,7 +168,7 @@ class ParamTable:
         if spec is None:
             raise ParamError(f"unknown parameter {name}")
         if param_type == mavlink.MAV_PARAM_TYPE_REAL32 or spec.kind == "float":
-            return shortest_float32(param_value)
+            return float(param_value)  # the float32 as it came (what an autopilot stores)
         return decode_param_value(self.flavour, param_value, param_type)
 
     def param_value_msg(self, name: str) -> MAVLinkMessage:

@@ -20,6 +20,8 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
+import numpy as np
+
 from offboard.control.controller import AttitudeController
 from offboard.control.design import ControllerDesign, DesignSpec, design_controller, rediscretize
 from offboard.control.errors import ControlError
@@ -36,6 +38,8 @@ NOT_IN_FLIGHT = frozenset({"OUT_MODE", "CTL_RATE_HZ"})  # not bumpless: refused 
 PER_SAMPLE = frozenset({"NDO_L", "MDL_A1", "MDL_A2", "CL_A1", "CL_A2"})  # meaningful only at one sampling time
 _POLE_PAIRS = {"MDL_P1": ("MDL", 0), "MDL_P2": ("MDL", 1), "CL_P1": ("CL", 0), "CL_P2": ("CL", 1)}
 _AXES = ("R", "P", "Y")
+MIN_POLE_RAD_S = 1e-3  # a slower "pole" is on the unit circle in float arithmetic at any link rate
+UNIT_CIRCLE_MARGIN = 1e-9  # |z| of any root the loop relies on: at most 1 − this
 
 Recipe = Callable[[AttitudeController], AttitudeController]
 
@@ -213,8 +217,9 @@ class Tuner:
         v[name] = float(value)
         if name in _POLE_PAIRS:
             form, i = _POLE_PAIRS[name]
-            if not value < 0:
-                raise ParamError(f"{name}: a pole must be < 0 rad/s (stable), got {value:g}")
+            if not value <= -MIN_POLE_RAD_S:
+                raise ParamError(f"{name}: a pole must be < 0 rad/s (stable; at most {1 / MIN_POLE_RAD_S:g} s slow), "
+                                 f"got {value:g}")
             other = v[f"{form}_P{2 - i}"]
             pair = [other, other] if other < 0 else [value, value]  # not two real poles before: a double pole
             pair[i] = value
@@ -242,6 +247,11 @@ class Tuner:
                 model_numerator=b0,
             )
             design = design_controller(spec)
+            pairs = (("model A(z)", v["MDL_A1"], v["MDL_A2"]), ("closed loop D_C(z)", v["CL_A1"], v["CL_A2"]))
+            for what, a1, a2 in pairs:
+                radius = max(abs(r) for r in np.roots([1.0, a1, a2]))
+                if radius > 1.0 - UNIT_CIRCLE_MARGIN:  # Jury's test passes a root on the circle, rounded
+                    raise ParamError(f"{what} has a root at |z| = {radius:.12g}: on or outside the unit circle")
             inner = InnerLoopConfig(
                 output=output,
                 tau_s=(v["TAU_R"], v["TAU_P"], v["TAU_Y"]),

@@ -54,6 +54,7 @@ def test_the_tlog_holds_every_frame_and_pymavlink_tools_read_it(
             kinds[msg.get_type()] = kinds.get(msg.get_type(), 0) + 1
         else:
             theirs.append(bytes(msg.get_msgbuf()))
+    log.close()
     assert ours == sent
     assert theirs == delivered[:received]  # byte for byte, in order, none missing
     assert {"HEARTBEAT", "SET_ATTITUDE_TARGET", "DEBUG_FLOAT_ARRAY", "NAMED_VALUE_FLOAT"} <= set(kinds)

@@ -205,3 +205,36 @@ def test_px4_forwards_the_services_parameters_and_telemetry_to_its_gcs_link(gcs:
         assert code == 0
     finally:
         s.kill()
+
+
+def test_px4_identify_the_rate_loop_and_fly_the_design_it_writes(gcs: Gcs, tmp_path: Path) -> None:
+    """`offboard identify` on PX4's own rate loop (airborne at 5 m), then `offboard run --params` the file:
+    the fit is accepted (VAF on the check doublets ≥ 0.9, PX4's rate loop reached by its gain ≈ 1) and the
+    design it wrote holds a 5° roll step to the step tolerance."""
+    import tomllib
+
+    assert URL is not None
+    out = tmp_path / "px4_rates.toml"
+    ident = Service(["--connect", URL, "--engage", "--arm", "--takeoff", "5", "--configure", "--out", str(out),
+                     "--amplitude", "8"], command="identify")
+    try:
+        assert ident.wait(240) == 0, ident.output
+    finally:
+        ident.kill()
+    fits = tomllib.loads(out.read_text())["identification"]
+    for axis in ("roll", "pitch", "yaw"):
+        assert fits[axis]["vaf_check"] >= 0.9 and 0.7 < fits[axis]["gain"] < 1.3, fits[axis]
+    gcs.wait_mode("LOITER")
+    steps = write(tmp_path / "steps.csv", "t_s,roll_deg,pitch_deg,yaw_deg\n0,0,0,0\n4,5,0,0\n8,0,0,0\n")
+    s = Service(["--connect", URL, "--engage", "--params", str(out), "--configure", "--ref-file", str(steps)])
+    try:
+        s.wait_for(r"in control", 30)
+        gcs.drain()
+        att = [m for m in gcs.collect(9.0) if m.get_type() == "ATTITUDE"]
+        t0 = att[0].time_boot_ms
+        held = [math.degrees(m.roll) for m in att if 6.0 <= (m.time_boot_ms - t0) / 1000.0 <= 8.0]
+        assert held and all(abs(r - 5.0) <= TOL_DEG for r in held), held[:5]
+        code, _ = s.stop(signal.SIGINT)
+        assert code == 0
+    finally:
+        s.kill()
