@@ -1,0 +1,81 @@
+"""One campaign run: the offline experiment (the pure core against the nonlinear plant) for one RunSpec,
+reduced to a row of figures of merit. Pure apart from reading the parameter file; deterministic in the
+spec (the noise seed is part of it), so where and in which order it runs does not change its row."""
+
+from __future__ import annotations
+
+import math
+import os
+import socket
+import time
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from offboard.campaign.config import RunSpec
+from offboard.control.params import ParamSet, load_param_set
+from offboard.experiments.runner import run_variant
+from offboard.experiments.scenario import Scenario
+
+__all__ = ["METRICS", "compute_run"]
+
+METRICS = ("stable", "diverged", "peak_deg", "rms_deg", "growth", "saturated_fraction", "diverged_at_s")
+TIMING_COLUMNS = ("wall_s", "worker")
+
+
+@lru_cache(maxsize=16)
+def _pset(name: str) -> ParamSet:
+    return load_param_set(name)
+
+
+def _scenario(pset: ParamSet, spec: RunSpec) -> Scenario:
+    x = dict(spec.inputs)
+    changes: dict[str, Any] = {"duration_s": spec.duration_s, "noise_seed": spec.noise_seed}
+    if "ts" in x:
+        changes["ts_s"] = x["ts"]
+    if "knowledge" in x:
+        changes["knowledge_factor"] = x["knowledge"]
+    if "disturbance_scale" in x:
+        changes["disturbance_scale"] = x["disturbance_scale"]
+    if "delay_ms" in x:
+        changes["sensor_delay_s"] = x["delay_ms"] / 1000.0
+    if "noise_att_deg" in x:
+        changes["noise_att_deg"] = x["noise_att_deg"]
+    if "noise_rate_deg_s" in x:
+        changes["noise_rate_deg_s"] = x["noise_rate_deg_s"]
+    if "initial_deg" in x:
+        changes["initial_euler_rad"] = (math.radians(x["initial_deg"]),) * 3
+    return Scenario.from_param_set(pset).with_overrides(**changes)
+
+
+def compute_run(spec: RunSpec) -> dict[str, Any]:
+    """The row of one run: run_id, params, the inputs, the seed, per variant the metrics, and timing."""
+    t0 = time.perf_counter()
+    pset = _pset(spec.params)
+    row: dict[str, Any] = {"run_id": spec.run_id, "params": spec.params, **dict(spec.inputs),
+                           "noise_seed": spec.noise_seed, "error": None}
+    try:
+        sc = _scenario(pset, spec)
+        design = pset.design_at(sc.ts_s)
+        for v in spec.variants:
+            tr = run_variant(pset, sc, v, design=design)
+            sel = tr.t_s >= spec.metric_from_s - 1e-12
+            e = tr.error_deg[sel]
+            ok = not tr.diverged and e.size > 0
+            peak = float(np.max(np.abs(e))) if ok else None
+            quarter = max(1, e.shape[0] // 4)
+            first, last = (float(np.max(np.abs(e[:quarter]))), float(np.max(np.abs(e[-quarter:])))) if ok else (1, 1)
+            row[f"{v}_diverged"] = tr.diverged
+            within = spec.tolerance_deg is None or (peak is not None and peak <= spec.tolerance_deg)
+            row[f"{v}_stable"] = ok and within
+            row[f"{v}_peak_deg"] = peak
+            row[f"{v}_rms_deg"] = float(np.sqrt(np.mean(e * e, axis=0)).max()) if ok else None
+            row[f"{v}_growth"] = last / first if ok and first > 0 else None  # > 1: still growing at the end
+            row[f"{v}_saturated_fraction"] = float(np.mean(tr.saturated)) if tr.saturated.size else None
+            row[f"{v}_diverged_at_s"] = tr.diverged_at_s  # None: it did not (missing values are nulls, not NaN)
+    except Exception as exc:  # a design that cannot be built at this T, a bad scenario: a failed run, not a crash
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    row["wall_s"] = time.perf_counter() - t0
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    return row
