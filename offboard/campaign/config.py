@@ -8,6 +8,7 @@
     metric_from = 5.0             # s: the figures of merit are taken from here to the end
     tolerance_deg = 5.0           # optional: a run is "stable" only if it never diverged and its peak error
                                   # from metric_from on stays below this (default: not diverged, i.e. < 90°)
+    engine = "fast"               # "fast": vectorized across runs (campaign.fast); "reference": one by one
 
     [grid]                        # full factorial; each a list
     knowledge = [0.6, 0.8, 1.0]
@@ -77,6 +78,7 @@ class Campaign:
     variants: tuple[str, ...]
     metric_from_s: float
     tolerance_deg: float | None
+    engine: str
     grid: dict[str, tuple[float, ...]] = field(default_factory=dict)
     sample_method: str | None = None
     sample_n: int = 0
@@ -153,6 +155,9 @@ def parse_campaign(raw: Mapping[str, Any], source: Path | None = None) -> Campai
     if bad or not variants:
         raise UsageError(f"campaign.variants: {bad or 'none'}; choose from {', '.join(VARIANTS)}")
     metric_from = _num("campaign.metric_from", c.pop("metric_from", 5.0 if duration > 5.0 else 0.0))
+    engine = c.pop("engine", "fast")
+    if engine not in ("fast", "reference"):
+        raise UsageError(f"campaign.engine: {engine!r}; use fast or reference")
     tol_raw = c.pop("tolerance_deg", None)
     tolerance = None if tol_raw is None else _num("campaign.tolerance_deg", tol_raw)
     if tolerance is not None and not tolerance > 0:
@@ -195,7 +200,8 @@ def parse_campaign(raw: Mapping[str, Any], source: Path | None = None) -> Campai
             raise UsageError("sample: give [sample.ranges] for the sampled axes")
     elif ranges_raw or n:
         raise UsageError("sample: give a method (lhs, sobol or random)")
-    return Campaign(params_t, duration, seed, variants, metric_from, tolerance, grid, method, int(n), ranges, source)
+    return Campaign(params_t, duration, seed, variants, metric_from, tolerance, engine, grid, method, int(n), ranges,
+                    source)
 
 
 def load_campaign(path: Path) -> Campaign:

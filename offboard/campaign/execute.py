@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from offboard.campaign.config import Campaign, RunSpec
-from offboard.campaign.run import METRICS, TIMING_COLUMNS, compute_run
+from offboard.campaign.run import METRICS, TIMING_COLUMNS, compute_batch
 from offboard.errors import UsageError
 
 __all__ = ["Summary", "columns", "read_results", "run_campaign"]
@@ -131,25 +131,33 @@ def _done_ids(parts: Path) -> set[int]:
     return done
 
 
-def _pool_rows(todo: list[RunSpec], workers: int) -> Iterator[tuple[dict[str, Any], int]]:
-    """Rows as they finish; a dead worker costs no run (the pool is replaced, the rest resubmitted)."""
+def _batches(todo: list[RunSpec], workers: int) -> list[list[RunSpec]]:
+    """Consecutive runs in batches: the fast path's cost per run falls with the batch (per run, 10 s at 1 ms:
+    148 ms in batches of 64, 33 ms in batches of 512 on the 2-core VM), so at most 512, two per worker."""
+    size = max(1, min(512, math.ceil(len(todo) / (2 * workers))))
+    return [todo[i : i + size] for i in range(0, len(todo), size)]
+
+
+def _pool_rows(todo: list[RunSpec], workers: int, engine: str) -> Iterator[tuple[dict[str, Any], int]]:
+    """Rows as their batch finishes; a dead worker costs no run (the pool is replaced, the rest resubmitted)."""
     left = {s.run_id: s for s in todo}
     restarts = 0
     while left:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            futures = {pool.submit(compute_run, s): rid for rid, s in left.items()}
+            futures = {pool.submit(compute_batch, b, engine): b for b in _batches(list(left.values()), workers)}
             broken = False
             pending = set(futures)
             while pending:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for f in done:
                     try:
-                        row = f.result()
+                        rows = f.result()
                     except BrokenProcessPool:
                         broken = True
                         continue
-                    left.pop(futures[f], None)
-                    yield row, restarts
+                    for row in rows:
+                        left.pop(row["run_id"], None)
+                        yield row, restarts
                 if broken:
                     break
         if broken:
@@ -159,7 +167,7 @@ def _pool_rows(todo: list[RunSpec], workers: int) -> Iterator[tuple[dict[str, An
                 raise RuntimeError(f"the pool broke {restarts} times; giving up with {len(left)} runs left")
 
 
-def _dask_rows(todo: list[RunSpec], scheduler: str, workers: int) -> Iterator[tuple[dict[str, Any], int]]:
+def _dask_rows(todo: list[RunSpec], scheduler: str, workers: int, engine: str) -> Iterator[tuple[dict[str, Any], int]]:
     import importlib
 
     dist: Any = importlib.import_module("distributed")  # untyped: used through Any
@@ -172,9 +180,10 @@ def _dask_rows(todo: list[RunSpec], scheduler: str, workers: int) -> Iterator[tu
     else:
         client = Client(scheduler, timeout=10)
     try:
-        futures = client.map(compute_run, todo, pure=False, retries=3)
+        futures = client.map(compute_batch, _batches(todo, workers), engine=engine, pure=False, retries=3)
         for f in as_completed(futures):
-            yield f.result(), 0
+            for row in f.result():
+                yield row, 0
     finally:
         client.close()
         if cluster is not None:
@@ -200,9 +209,9 @@ def run_campaign(
     if not todo:
         rows = iter(())
     elif scheduler is not None:
-        rows = _dask_rows(todo, scheduler, n_workers)
+        rows = _dask_rows(todo, scheduler, n_workers, campaign.engine)
     else:
-        rows = _pool_rows(todo, n_workers)
+        rows = _pool_rows(todo, n_workers, campaign.engine)
     bar = None
     if progress:
         with contextlib.suppress(ImportError):

@@ -18,7 +18,7 @@ from offboard.control.params import ParamSet, load_param_set
 from offboard.experiments.runner import run_variant
 from offboard.experiments.scenario import Scenario
 
-__all__ = ["METRICS", "compute_run"]
+__all__ = ["METRICS", "compute_batch", "compute_run"]
 
 METRICS = ("stable", "diverged", "peak_deg", "rms_deg", "growth", "saturated_fraction", "diverged_at_s")
 TIMING_COLUMNS = ("wall_s", "worker")
@@ -79,3 +79,43 @@ def compute_run(spec: RunSpec) -> dict[str, Any]:
     row["wall_s"] = time.perf_counter() - t0
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
+
+
+def compute_batch(specs: list[RunSpec], engine: str = "fast") -> list[dict[str, Any]]:
+    """Rows of many runs: batched through the vectorized fast path where it covers them (one group of
+    design, sampling time, length and disturbance shape at a time), else one by one on the reference."""
+    from offboard.campaign.fast import group_key, run_batch, supported
+
+    if engine == "reference":
+        return [compute_run(s) for s in specs]
+    rows: dict[int, dict[str, Any]] = {}
+    groups: dict[tuple[Any, ...], list[tuple[RunSpec, Scenario]]] = {}
+    for spec in specs:
+        try:
+            pset = _pset(spec.params)
+            sc = _scenario(pset, spec)
+            pset.design_at(sc.ts_s)
+        except Exception:
+            rows[spec.run_id] = compute_run(spec)  # the reference says why, as a failed run
+            continue
+        if not supported(pset, sc):
+            rows[spec.run_id] = compute_run(spec)
+            continue
+        groups.setdefault((group_key(spec.params, sc), spec.variants, spec.metric_from_s, spec.tolerance_deg),
+                          []).append((spec, sc))
+    for key, members in groups.items():
+        t0 = time.perf_counter()
+        _, variants, metric_from, tolerance = key
+        pset = _pset(members[0][0].params)
+        for spec, _sc in members:
+            rows[spec.run_id] = {"run_id": spec.run_id, "params": spec.params, **dict(spec.inputs),
+                                 "noise_seed": spec.noise_seed, "error": None}
+        for v in variants:
+            for (spec, _sc), part in zip(members, run_batch(pset, [m[1] for m in members], v, metric_from,
+                                                              tolerance), strict=True):
+                rows[spec.run_id].update(part)
+        wall = (time.perf_counter() - t0) / len(members)
+        for spec, _sc in members:
+            rows[spec.run_id]["wall_s"] = wall  # the batch's time, shared
+            rows[spec.run_id]["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    return [rows[s.run_id] for s in specs]

@@ -103,7 +103,7 @@ def test_a_killed_campaign_resumes_from_disk_to_the_same_result(
     cfg, expected = reference
     out = tmp_path / "killed"
     p = _start(cfg, out)
-    _wait_parts(out, 3)
+    _wait_parts(out, 1)
     kids = _children(p.pid)
     os.kill(p.pid, signal.SIGKILL)  # the campaign dies as with kill -9 (or a power cut), workers too
     for k in kids:
@@ -124,7 +124,7 @@ def test_a_killed_worker_costs_no_run(tmp_path: Path, reference: tuple[Path, lis
     cfg, expected = reference
     out = tmp_path / "worker"
     p = _start(cfg, out)
-    _wait_parts(out, 2)
+    _wait_parts(out, 1)
     kids = _children(p.pid)
     assert kids, "no worker processes found"
     os.kill(kids[-1], signal.SIGKILL)
