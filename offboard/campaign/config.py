@@ -12,6 +12,7 @@
 
     [grid]                        # full factorial; each a list
     knowledge = [0.6, 0.8, 1.0]
+    knowledge_inertia = [0.8, 1.2]  # and _arm, _rot_drag, _rotor, _mass: a group's factor on top of knowledge
     disturbance_scale = [0.5, 1.0]
     ts = [0.001, 0.01]
     delay_ms = [0, 20]
@@ -46,6 +47,12 @@ __all__ = ["AXES", "Campaign", "RunSpec", "load_campaign"]
 
 AXES: dict[str, tuple[float, float]] = {  # name → allowed range
     "knowledge": (0.05, 5.0),
+    # on top of `knowledge`, per parameter group of the controller's model (Scenario.KNOWLEDGE_GROUPS)
+    "knowledge_inertia": (0.05, 5.0),
+    "knowledge_arm": (0.05, 5.0),
+    "knowledge_rot_drag": (0.05, 5.0),
+    "knowledge_rotor": (0.05, 5.0),
+    "knowledge_mass": (0.05, 5.0),
     "disturbance_scale": (-100.0, 100.0),
     "ts": (1e-4, 0.05),
     "delay_ms": (0.0, 500.0),

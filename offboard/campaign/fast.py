@@ -112,7 +112,7 @@ def run_batch(pset: ParamSet, scenarios: Sequence[Scenario], variant: str, metri
     g = np.empty((N, 3))
     conv = np.empty((N, 3))  # profile → believed angular acceleration (the d-hat the trace logs)
     for i, sc in enumerate(scenarios):
-        believed = pset.vehicle.scaled(sc.knowledge_factor)
+        believed = sc.believed(pset.vehicle)
         m = TorqueModel(believed, ts)
         drag[i], coup[i], gyro[i], g[i] = m._drag, m._inertia_coupling, m._gyro, m.g
         conv[i] = to_angular_acceleration(sc.disturbance_unit, believed)

@@ -44,6 +44,9 @@ def _scenario(pset: ParamSet, spec: RunSpec) -> Scenario:
         changes["noise_att_deg"] = x["noise_att_deg"]
     if "noise_rate_deg_s" in x:
         changes["noise_rate_deg_s"] = x["noise_rate_deg_s"]
+    groups = tuple((k.removeprefix("knowledge_"), x[k]) for k in x if k.startswith("knowledge_"))
+    if groups:
+        changes["knowledge_groups"] = groups
     if "initial_deg" in x:
         changes["initial_euler_rad"] = (math.radians(x["initial_deg"]),) * 3
     return Scenario.from_param_set(pset).with_overrides(**changes)

@@ -224,7 +224,7 @@ async def _fly_variant(
     progress: Callable[[int], None] | None,
 ) -> tuple[Trace, LoopbackStats]:
     ts = scenario.ts_s
-    believed = pset.vehicle.scaled(scenario.knowledge_factor)
+    believed = scenario.believed(pset.vehicle)
     # rates: u is an Euler-rate setpoint limited where the autopilot clamps it; attitude: a ZYX
     # Euler-angle setpoint, tilt-limited, yaw free; actuator: the plant cannot take more than
     # SIM_U_MAX, so an "unsaturated" run is limited there and the controller knows it (its NDO and

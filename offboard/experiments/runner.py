@@ -124,7 +124,7 @@ def run_variant(
     source = VARIANTS[variant]
     ts = scenario.ts_s
     design = design or pset.design_at(ts)
-    believed = pset.vehicle.scaled(scenario.knowledge_factor)
+    believed = scenario.believed(pset.vehicle)
     controller = AttitudeController(
         design,
         TorqueModel(believed, ts),

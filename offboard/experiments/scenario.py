@@ -10,6 +10,7 @@ from typing import Any, Literal
 from offboard.control.errors import ParameterError
 from offboard.control.model import Vec3
 from offboard.control.params import ParamSet
+from offboard.control.vehicle import VehicleParams
 from sim_bridge.disturbance import (
     DisturbanceUnit,
     Profile,
@@ -33,6 +34,15 @@ def _vec3_deg(name: str, value: Any) -> Vec3:
     return (math.radians(out[0]), math.radians(out[1]), math.radians(out[2]))
 
 
+KNOWLEDGE_GROUPS: dict[str, tuple[str, ...]] = {
+    "inertia": ("ix_kg_m2", "iy_kg_m2", "iz_kg_m2"),
+    "arm": ("l_m",),
+    "rot_drag": ("k_rot",),
+    "rotor": ("jr_kg_m2", "b_lift", "d_drag"),
+    "mass": ("m_kg", "k_trans_n_s_m"),
+}
+
+
 @dataclass(frozen=True, kw_only=True, slots=True)
 class Scenario:
     """Everything about one offline run besides the design itself."""
@@ -47,6 +57,8 @@ class Scenario:
     disturbance_unit: DisturbanceUnit = "torque"
     disturbance_scale: float = 1.0
     knowledge_factor: float = 0.8
+    # extra factors on top of knowledge_factor, per parameter group (KNOWLEDGE_GROUPS), e.g. (("inertia", 0.9),)
+    knowledge_groups: tuple[tuple[str, float], ...] = ()
     saturation: Vec3 = (math.inf, math.inf, math.inf)
     d_hat_bound_rad_s2: Vec3 = (math.inf, math.inf, math.inf)
     substeps: int = 2
@@ -84,6 +96,11 @@ class Scenario:
         for name in ("disturbance_value", "disturbance_scale", "knowledge_factor"):
             if not math.isfinite(getattr(self, name)):
                 raise ParameterError(f"{name} must be finite")
+        for group, k in self.knowledge_groups:
+            if group not in KNOWLEDGE_GROUPS or not (math.isfinite(k) and k > 0):
+                raise ParameterError(
+                    f"knowledge group {group!r} × {k!r}: groups {', '.join(KNOWLEDGE_GROUPS)}, factor > 0"
+                )
         if self.knowledge_factor <= 0:
             raise ParameterError(f"knowledge factor must be > 0, got {self.knowledge_factor}")
         if any(not (s > 0) for s in self.saturation):
@@ -130,6 +147,16 @@ class Scenario:
     def with_overrides(self, **changes: Any) -> Scenario:
         """A copy with the given fields replaced (``None`` values are ignored)."""
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
+
+    def believed(self, vehicle: VehicleParams) -> VehicleParams:
+        """The vehicle the controller believes in: knowledge_factor × every value, then each group's factor."""
+        v = vehicle.scaled(self.knowledge_factor)
+        changes: dict[str, Any] = {}
+        for group, k in self.knowledge_groups:
+            for name in KNOWLEDGE_GROUPS[group]:
+                x = getattr(v, name)
+                changes[name] = tuple(e * k for e in x) if isinstance(x, tuple) else x * k
+        return replace(v, **changes) if changes else v
 
     def profile(self) -> Profile:
         s = self.disturbance_scale

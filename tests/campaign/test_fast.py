@@ -28,6 +28,7 @@ def same_rows(fast: dict[str, Any], ref: dict[str, Any]) -> None:
 
 run = st.fixed_dictionaries({
     "knowledge": st.floats(0.5, 1.4),
+    "knowledge_inertia": st.floats(0.7, 1.3),
     "disturbance_scale": st.floats(-1.5, 1.5),
     "initial_deg": st.floats(-40.0, 40.0),
     "noise_att_deg": st.sampled_from([0.0, 0.1]),
@@ -57,3 +58,13 @@ def test_diverging_runs_diverge_at_the_same_sample() -> None:
     for f, r in zip(fast, refs, strict=True):
         same_rows(f, r)
     assert refs[0]["ndo_diverged"] and refs[0]["ndo_diverged_at_s"] is not None  # the case is a divergence
+
+
+def test_a_knowledge_group_scales_only_its_parameters() -> None:
+    from offboard.control.params import load_param_set
+    from offboard.experiments.scenario import Scenario
+
+    v = load_param_set("flyable").vehicle
+    b = Scenario(ts_s=0.01, knowledge_factor=0.8, knowledge_groups=(("inertia", 1.25),)).believed(v)
+    assert b.ix_kg_m2 == v.ix_kg_m2 * 0.8 * 1.25 and b.iz_kg_m2 == v.iz_kg_m2 * 0.8 * 1.25
+    assert b.l_m == v.l_m * 0.8 and b.jr_kg_m2 == v.jr_kg_m2 * 0.8
