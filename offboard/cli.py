@@ -174,13 +174,17 @@ def _build_parser() -> argparse.ArgumentParser:
         "--compare-offline", action="store_true", help="also run offline and report the largest angle differences"
     )
 
-    bench = sub.add_parser("bench", help="benchmarks: controller step time, simulation speed")
-    bench.add_argument("what", choices=["step", "sim"])
+    bench = sub.add_parser("bench", help="benchmarks: controller step time, simulation speed, the loop over MAVLink")
+    bench.add_argument("what", choices=["step", "sim", "loop"])
     bench.add_argument("--params", default="paper")
     bench.add_argument("--json", action="store_true")
     bench.add_argument("--samples", type=_positive_int, default=20000, help="steps timed (bench step)")
     bench.add_argument("--repeats", type=_positive_int, default=1, help="experiment repeats (bench sim)")
     bench.add_argument("--workers", type=_positive_int)
+    bench.add_argument("--rate", type=_positive_float, default=250.0, help="bench loop: ATTITUDE rate, Hz")
+    bench.add_argument("--seconds", type=_positive_float, default=30.0, help="bench loop: seconds measured")
+    bench.add_argument("--peer", default="ours", choices=["ours", "pymavlink", "floor"],
+                       help="bench loop: our service, a minimal pymavlink loop, or a no-decode floor")
 
     run = sub.add_parser(
         "run",
@@ -528,7 +532,13 @@ def _cmd_loopback(args: argparse.Namespace) -> int:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from offboard.bench import bench_sim, bench_step
 
-    if args.what == "step":
+    if args.what == "loop":
+        from offboard.experiments.loop_bench import bench_loop
+
+        if not 1.0 <= args.rate <= 2000.0:
+            raise UsageError("--rate must be in 1..2000 Hz")
+        res = bench_loop(args.rate, args.seconds, args.peer)
+    elif args.what == "step":
         res = bench_step(args.params, samples=args.samples)
     else:
         res = bench_sim(args.params, workers=args.workers, repeats=args.repeats)

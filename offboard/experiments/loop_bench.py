@@ -1,0 +1,204 @@
+"""`offboard bench loop`: the loop's latency and rate against a sim-bridge it starts, through a timing UDP
+relay on loopback, for our service and for the peers measured the same way.
+
+    sim-bridge (udpout) → relay → peer (udpin)      the relay stamps each ATTITUDE datagram on its way in
+    sim-bridge          ← relay ← peer              and each SET_ATTITUDE_TARGET on its way out
+
+Latency = time between an ATTITUDE leaving the relay and the setpoint carrying the same time_boot_ms
+arriving back (decode, controller, encode and two loopback hops). The relay reads the MAVLink 2 header
+bytes only (msgid, and time_boot_ms at the start of both payloads), so it costs a few µs. A sample is
+*missed* when no setpoint answers it. CPU share and resident memory come from /proc of each process.
+
+Peers: ``ours`` — `offboard run --engage --arm --configure` (rates output, the shipped design at the rate);
+``pymavlink`` — a minimal loop (recv_match ATTITUDE → set_attitude_target_send); ``floor`` — a client
+that answers each ATTITUDE datagram with a pre-encoded setpoint carrying its time_boot_ms, without
+decoding anything (its CRC is not recomputed: the bridge drops it; it measures the transport's floor).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+__all__ = ["PEERS", "bench_loop"]
+
+PEERS = ("ours", "pymavlink", "floor")
+_ATTITUDE = b"\x1e\x00\x00"
+_SETPOINT = b"\x52\x00\x00"
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class _Relay(threading.Thread):
+    def __init__(self) -> None:
+        super().__init__(daemon=True)
+        self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.a.bind(("127.0.0.1", 0))
+        self.b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.b.bind(("127.0.0.1", 0))
+        self.bridge_port = int(self.a.getsockname()[1])
+        self.peer_port = _free_port()
+        self.sent_at: dict[bytes, float] = {}
+        self.latency_s: list[float] = []
+        self.attitudes = 0
+        self.answered = 0
+        self.measuring = False
+        self.first_ms: int | None = None
+        self.last_ms: int | None = None
+        self.stop = threading.Event()
+
+    def run(self) -> None:
+        bridge = None
+        peer = ("127.0.0.1", self.peer_port)
+        while not self.stop.is_set():
+            ready, _, _ = select.select([self.a, self.b], [], [], 0.1)
+            for s in ready:
+                try:
+                    data, addr = s.recvfrom(65536)
+                except OSError:
+                    continue
+                now = time.perf_counter()
+                v2 = len(data) >= 14 and data[0] == 0xFD
+                if s is self.a:
+                    bridge = addr
+                    with contextlib.suppress(OSError):
+                        self.b.sendto(data, peer)
+                    if v2 and data[7:10] == _ATTITUDE and self.measuring:
+                        key = data[10:14]
+                        self.sent_at[key] = now
+                        self.attitudes += 1
+                        ms = int.from_bytes(key, "little")
+                        self.first_ms = ms if self.first_ms is None else self.first_ms
+                        self.last_ms = ms
+                elif bridge is not None:
+                    with contextlib.suppress(OSError):
+                        self.a.sendto(data, bridge)
+                    if v2 and data[7:10] == _SETPOINT:
+                        t0 = self.sent_at.pop(data[10:14], None)
+                        if t0 is not None:
+                            self.latency_s.append(now - t0)
+                            self.answered += 1
+
+
+def _proc(pid: int) -> tuple[float, float]:
+    """(CPU seconds used, resident MB) of a process, from /proc."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        cpu = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+        with open(f"/proc/{pid}/status", encoding="ascii") as f:
+            rss = next((int(line.split()[1]) / 1024.0 for line in f if line.startswith("VmRSS:")), float("nan"))
+    except (OSError, StopIteration, IndexError, ValueError):
+        return float("nan"), float("nan")
+    return cpu, rss
+
+
+_PYMAVLINK_PEER = """
+import sys, math
+from pymavlink import mavutil
+port, rate = int(sys.argv[1]), float(sys.argv[2])
+c = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=191,
+                               dialect="ardupilotmega")
+c.wait_heartbeat(timeout=15)
+c.mav.command_long_send(1, 1, 511, 0, 30, 1e6 / rate, 0, 0, 0, 0, 0)
+q = [1.0, 0.0, 0.0, 0.0]
+while True:
+    m = c.recv_match(type="ATTITUDE", blocking=True, timeout=5)
+    if m is None:
+        break
+    c.mav.set_attitude_target_send(m.time_boot_ms, 1, 1, 128, q, 0.0, 0.0, 0.0, 0.5)
+"""
+
+_FLOOR_PEER = """
+import socket, sys
+from pymavlink.dialects.v20 import ardupilotmega as mav
+port, rate = int(sys.argv[1]), float(sys.argv[2])
+m = mav.MAVLink(None, srcSystem=1, srcComponent=191)
+ask = m.command_long_encode(1, 1, 511, 0, 30, 1e6 / rate, 0, 0, 0, 0, 0).pack(m)
+canned = bytearray(m.set_attitude_target_encode(0, 1, 1, 128, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5).pack(m))
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.bind(("127.0.0.1", port))
+s.settimeout(5)
+data, addr = s.recvfrom(65536)
+s.sendto(ask, addr)
+while True:
+    try:
+        data, addr = s.recvfrom(65536)
+    except socket.timeout:
+        break
+    if data[0] == 0xFD and data[7:10] == b"\\x1e\\x00\\x00":
+        canned[10:14] = data[10:14]
+        s.sendto(canned, addr)
+"""
+
+
+def _start_peer(peer: str, port: int, rate_hz: float) -> subprocess.Popen[bytes]:
+    py = sys.executable
+    if peer == "ours":
+        cmd = [py, "-m", "offboard.cli", "run", "--connect", f"udpin:127.0.0.1:{port}", "--engage", "--arm",
+               "--configure", "--rate", f"{rate_hz:g}", "--log-level", "WARNING", "--no-persist"]
+    elif peer == "pymavlink":
+        cmd = [py, "-c", _PYMAVLINK_PEER, str(port), f"{rate_hz:g}"]
+    elif peer == "floor":
+        cmd = [py, "-c", _FLOOR_PEER, str(port), f"{rate_hz:g}"]
+    else:
+        raise ValueError(f"peer must be one of {', '.join(PEERS)}")
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def bench_loop(rate_hz: float, seconds: float, peer: str = "ours", warmup_s: float = 3.0) -> dict[str, Any]:
+    relay = _Relay()
+    relay.start()
+    peer_proc = _start_peer(peer, relay.peer_port, rate_hz)
+    time.sleep(0.3)
+    bridge = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "--flavour", "px4", "--log-level",
+                               "WARNING", "--connect", f"udpout:127.0.0.1:{relay.bridge_port}"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        time.sleep(warmup_s)
+        cpu0 = {n: _proc(p.pid) for n, p in (("peer", peer_proc), ("bridge", bridge))}
+        t0 = time.monotonic()
+        relay.measuring = True
+        time.sleep(seconds)
+        relay.measuring = False
+        wall = time.monotonic() - t0
+        time.sleep(0.05)
+        cpu1 = {n: _proc(p.pid) for n, p in (("peer", peer_proc), ("bridge", bridge))}
+    finally:
+        relay.stop.set()
+        for p in (peer_proc, bridge):
+            p.terminate()
+        for p in (peer_proc, bridge):
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+    lat = sorted(relay.latency_s)
+    q = statistics.quantiles(lat, n=100) if len(lat) >= 2 else [float("nan")] * 99
+    span_s = ((relay.last_ms or 0) - (relay.first_ms or 0)) / 1000.0
+    return {
+        "peer": peer,
+        "rate_hz_asked": rate_hz,
+        "rate_hz": (relay.attitudes - 1) / span_s if span_s > 0 else 0.0,
+        "seconds": round(wall, 3),
+        "samples": relay.attitudes,
+        "answered": relay.answered,
+        "samples_missed_fraction": 1.0 - relay.answered / relay.attitudes if relay.attitudes else 1.0,
+        "latency_us": {"p50": q[49] * 1e6, "p99": q[98] * 1e6, "max": lat[-1] * 1e6 if lat else float("nan")},
+        "cpu_share": {n: (cpu1[n][0] - cpu0[n][0]) / wall for n in cpu0},
+        "rss_mb_start": cpu0["peer"][1],
+        "rss_mb_end": cpu1["peer"][1],
+    }

@@ -1,0 +1,23 @@
+"""`offboard bench loop`: the interface outside checks use — each peer answers every ATTITUDE through the
+timing relay at the asked rate, with finite latency figures and the process figures present."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+
+@pytest.mark.parametrize("peer", ["ours", "pymavlink", "floor"])
+def test_bench_loop_measures_each_peer(peer: str) -> None:
+    out = subprocess.run([sys.executable, "-m", "offboard.cli", "bench", "loop", "--rate", "200", "--seconds", "2",
+                          "--peer", peer, "--json"], capture_output=True, text=True, timeout=120, check=False)
+    assert out.returncode == 0, out.stderr
+    r = json.loads(out.stdout)
+    assert r["peer"] == peer and abs(r["rate_hz"] - 200.0) < 10.0, r
+    assert r["samples"] > 300 and r["samples_missed_fraction"] < 0.02, r
+    lat = r["latency_us"]
+    assert 0 < lat["p50"] <= lat["p99"] <= lat["max"] < 1e6
+    assert r["rss_mb_start"] > 0 and r["rss_mb_end"] > 0 and r["cpu_share"]["peer"] > 0
