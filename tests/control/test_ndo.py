@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from offboard.control.controller import AttitudeController
@@ -22,6 +22,7 @@ from .conftest import ModelPlant
     st.floats(min_value=0.05, max_value=1.95),
     st.tuples(*[st.floats(min_value=-50.0, max_value=50.0)] * 3).filter(lambda d: min(abs(x) for x in d) > 0.1),
 )
+@example(1.00390625, (1.0, 1.0, 1.0))  # found by hypothesis in CI: a rounding floor is needed near L = 1
 def test_estimation_error_contracts_by_one_minus_L(L: float, d_bar: tuple[float, float, float]) -> None:
     """On the model itself with a constant disturbance, e(k+1) = (1 − L)·e(k) exactly (eq. 18)."""
     ts = 0.001
@@ -43,9 +44,12 @@ def test_estimation_error_contracts_by_one_minus_L(L: float, d_bar: tuple[float,
     # first sample: nothing recorded yet, d̂(0) = 0; contraction from the second update on
     for k in range(1, len(errors) - 1):
         for i in range(3):
-            # compare while the error is far above rounding of the ~0.1 rad states (~1e-16)
+            # compare while the error is far above rounding of the ~0.1 rad states; the floor 1e-13 (per step²,
+            # 1e-7 rad/s² at 1 ms) is the states' accumulated rounding (hypothesis found L = 1.0039, where
+            # e(k+1) is 0.4 % of e(k) and a 4e-14 rounding is 1e-5 of it)
             if abs(errors[k][i]) > 1e-3 * abs(d[i]):
-                assert errors[k + 1][i] / errors[k][i] == pytest.approx(1.0 - L, rel=1e-5)
+                expected = (1.0 - L) * errors[k][i]
+                assert abs(errors[k + 1][i] - expected) <= 1e-5 * abs(expected) + 1e-13, (k, i, errors[k + 1][i])
 
 
 @given(
