@@ -60,3 +60,26 @@ def test_codec_sequence_wraps() -> None:
     msg = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3)
     seqs = [codec.encode(msg)[4] for _ in range(258)]
     assert seqs[:3] == [0, 1, 2] and seqs[255] == 255 and seqs[256] == 0
+
+
+def _heartbeat_frame(seq: int = 0) -> bytes:
+    c = Codec(1, 1)
+    c.mav.seq = seq
+    return c.encode(mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3))
+
+
+def test_one_frame_datagrams_take_the_direct_decode_and_agree_with_the_stream_parser() -> None:
+    """The fast path (a datagram that is exactly one MAVLink 2 frame) gives what pymavlink's own stream
+    parser gives, counts a corrupted CRC as an error, and leaves two frames in one datagram to the stream
+    path (both arrive)."""
+    frame = _heartbeat_frame(7)
+    fast = Parser().feed(frame, datagram=True)
+    ref = mavlink.MAVLink(None).parse_buffer(frame)
+    assert [m.to_dict() for m in fast] == [m.to_dict() for m in ref] and fast[0].get_seq() == 7
+    bad = bytearray(frame)
+    bad[-1] ^= 0xFF
+    p = Parser()
+    assert p.feed(bytes(bad), datagram=True) == [] and p.errors == 1
+    assert len(p.feed(frame, datagram=True)) == 1  # and the next good one still arrives
+    two = _heartbeat_frame(1) + _heartbeat_frame(2)
+    assert [m.get_seq() for m in Parser().feed(two, datagram=True)] == [1, 2]
