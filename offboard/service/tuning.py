@@ -26,7 +26,7 @@ from offboard.control.controller import AttitudeController
 from offboard.control.design import ControllerDesign, DesignSpec, design_controller, rediscretize
 from offboard.control.errors import ControlError
 from offboard.control.params import InnerLoopConfig, ParamSet
-from offboard.link.params import Flavour, ParamError, ParamSpec, ParamTable, shortest_float32
+from offboard.link.params import Flavour, Kind, ParamError, ParamSpec, ParamTable, shortest_float32
 from offboard.service.flight import Envelope
 from offboard.service.modes import OutputSetup, output_setup
 
@@ -84,7 +84,11 @@ def _monic(poles: tuple[float, float], ts: float) -> tuple[float, float]:
 
 
 def _specs(v: Mapping[str, float]) -> list[ParamSpec]:
-    f = ParamSpec
+    def f(name: str, default: float, lo: float, hi: float, kind: Kind = "float", description: str = "") -> ParamSpec:
+        # what the service was started with is allowed even beyond the usual range (a --stale-s 10, a
+        # hover thrust of 0.95): the table must never refuse to exist, only refuse changes
+        return ParamSpec(name, default, min(lo, default), max(hi, default), kind, description)
+
     specs = [
         f("NDO_L", v["NDO_L"], 1e-6, 1.999999, description="NDO gain L per sample, eq. (14); stable for 0 < L < 2"),
         f("NDO_ON", v["NDO_ON"], 0, 1, "int32", "1: the law uses the NDO's estimate; 0: d-hat = 0 (without NDO)"),

@@ -54,3 +54,19 @@ def test_a_pole_set_moves_the_coefficients_and_a_coefficient_set_the_poles() -> 
     assert tuner.flown["CL_P2"] == -5.0
     with pytest.raises(ParamError, match="must be < 0"):
         tuner.table.set("CL_P1", 0.0)
+
+
+def test_a_start_beyond_the_usual_ranges_still_serves_a_table() -> None:
+    """--stale-s 10, a 0.949 hover thrust, 200 Hz telemetry: the table exists (the ranges widen to what the
+    service was started with) and still refuses changes beyond them."""
+    from offboard.service.flight import Envelope
+    from offboard.service.modes import flight_controller
+    from offboard.service.tuning import Tuner
+
+    pset = load_param_set("rates")
+    _, ctl = flight_controller(pset, "rates", 0.01, 0.5)
+    t = Tuner(pset, ctl.design, ts_s=0.01, output="rates", flavour="px4", hover_thrust=0.949,
+              envelope=Envelope(), stale_s=10.0, rate_hz=100.0, in_control=lambda: False, telemetry_hz=200.0)
+    assert t.table["STALE_S"] == 10.0 and t.table["THR_HOVER"] == 0.949
+    with pytest.raises(ParamError, match="outside"):
+        t.table.set("STALE_S", 20.0)
