@@ -19,7 +19,7 @@ from offboard.link.session import AutopilotSession
 from offboard.service.flight import FlightLoop
 from offboard.service.param_store import NOT_PERSISTED, TuneStore
 from offboard.service.telemetry import Telemetry
-from offboard.service.tuning import Applied, Tuner
+from offboard.service.tuning import PER_SAMPLE, POLE_NAMES, Applied, Tuner
 
 __all__ = ["LiveParams"]
 
@@ -56,7 +56,6 @@ class LiveParams:
             session.subscribe_any("PARAM_SET", self.server.on_set),
         ]
         self._dirty = asyncio.Event()
-        self.applied = 0
 
     def close(self) -> None:
         for u in self._unsub:
@@ -78,7 +77,6 @@ class LiveParams:
         loop.vertical.hover_thrust = applied.hover_thrust
         loop.reference_offset = applied.reference_offset_rad
         self.telemetry.rate_hz = applied.telemetry_hz
-        self.applied += 1
         if self._on_applied is not None:
             self._on_applied(applied)
         self._dirty.set()
@@ -107,7 +105,7 @@ class LiveParams:
         """Apply stored tuned values at once (held, then released: all or nothing); lines to print."""
         table = self.tuner.table
         rate = 1.0 / self.tuner.ts_s
-        design_names = {"NDO_L", "MDL_A1", "MDL_A2", "CL_A1", "CL_A2", "MDL_P1", "MDL_P2", "CL_P1", "CL_P2"}
+        design_names = PER_SAMPLE | POLE_NAMES
         lines = []
         if stored_rate_hz is not None and abs(stored_rate_hz / rate - 1.0) > 0.02:
             skipped = sorted(design_names & set(values))

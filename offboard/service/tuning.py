@@ -37,6 +37,7 @@ _OUTPUT_NAMES = {v: k for k, v in OUTPUT_CODES.items()}
 NOT_IN_FLIGHT = frozenset({"OUT_MODE", "CTL_RATE_HZ"})  # not bumpless: refused while in control
 PER_SAMPLE = frozenset({"NDO_L", "MDL_A1", "MDL_A2", "CL_A1", "CL_A2"})  # meaningful only at one sampling time
 _POLE_PAIRS = {"MDL_P1": ("MDL", 0), "MDL_P2": ("MDL", 1), "CL_P1": ("CL", 0), "CL_P2": ("CL", 1)}
+POLE_NAMES = frozenset(_POLE_PAIRS)
 _AXES = ("R", "P", "Y")
 MIN_POLE_RAD_S = 1e-3  # a slower "pole" is on the unit circle in float arithmetic at any link rate
 UNIT_CIRCLE_MARGIN = 1e-9  # |z| of any root the loop relies on: at most 1 − this
@@ -58,7 +59,6 @@ class Applied:
     reference_offset_rad: tuple[float, float, float]
     stale_s: float
     telemetry_hz: float
-    changed: tuple[str, ...]  # names whose value changed (the one set and its dependents)
 
 
 def _real_poles(monic: tuple[float, float], ts: float) -> tuple[float, float] | None:
@@ -197,7 +197,6 @@ class Tuner:
         self._held: dict[str, float] = {}
         self._pending: tuple[dict[str, float], Applied | None] | None = None
         self.reverted: list[str] = []  # set when a TUNE_HOLD release was refused: shown flown again
-        self.last_refusal: str | None = None
         self.build(self._flown)  # the starting point must be a design that flies
         # accepted sets: accept() here, then the listener (the live service) applies what changed
         self.listener: Callable[[str, float, Applied | None, list[str]], None] | None = None
@@ -289,7 +288,6 @@ class Tuner:
         def fresh() -> AttitudeController:
             return AttitudeController(design, setup.model, **kw)  # type: ignore[arg-type]
 
-        changed = tuple(n for n in self.table.names if v[n] != self._flown.get(n))
         return Applied(
             setup=setup,
             recipe=recipe,
@@ -301,7 +299,6 @@ class Tuner:
             reference_offset_rad=ref,
             stale_s=v["STALE_S"],
             telemetry_hz=v["TLM_RATE_HZ"],
-            changed=changed,
         )
 
     # -- the table's validator and the caller's side --------------------------------------------
@@ -310,7 +307,6 @@ class Tuner:
             self._pending = self._check(name, value)
         except ParamError as exc:
             self._pending = None
-            self.last_refusal = str(exc)
             return str(exc).removeprefix(f"{name}: ")
         return None
 
@@ -373,10 +369,6 @@ class Tuner:
     def flown(self) -> dict[str, float]:
         return dict(self._flown)
 
-    @property
-    def held(self) -> dict[str, float]:
-        return dict(self._held)
-
     def carried_to(self, rate_hz: float) -> Tuner:
         """This table at another sampling time: the design flown carried with z = e^{sT} (its continuous
         poles and NDO bandwidth kept), every rate-independent value kept as tuned."""
@@ -427,9 +419,6 @@ class Tuner:
             raise
         return [f"{k}: {before[k]:g} -> {table[k]:g}" for k in names if table[k] != before[k]]
 
-    def differences(self, base: Mapping[str, float]) -> dict[str, tuple[float, float]]:
-        """Names whose value flown differs from ``base``: (base, flown)."""
-        return {n: (base[n], self._flown[n]) for n in self._flown if n in base and base[n] != self._flown[n]}
 
 
 def offline_tuner(pset: ParamSet, output: str, rate_hz: float, flavour: Flavour) -> Tuner:
