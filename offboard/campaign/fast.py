@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from offboard.campaign.run import variant_metrics
 from offboard.control.model import TorqueModel
 from offboard.control.params import ParamSet
 from offboard.experiments.runner import VARIANTS
@@ -290,16 +291,12 @@ def run_batch(pset: ParamSet, scenarios: Sequence[Scenario], variant: str, metri
         rate = np.where(alive[:, None], y[:, 3:], rate)
     out = []
     for i in range(N):
-        stable_run = bool(np.isnan(diverged_at[i])) and win > 0
-        pk = float(peak[i]) if stable_run else None
-        within = tolerance_deg is None or (pk is not None and pk <= tolerance_deg)
-        out.append({
-            f"{variant}_diverged": not bool(np.isnan(diverged_at[i])),
-            f"{variant}_stable": stable_run and within,
-            f"{variant}_peak_deg": pk,
-            f"{variant}_rms_deg": float(np.sqrt(sumsq[i] / win).max()) if stable_run else None,
-            f"{variant}_growth": float(q_last[i] / q_first[i]) if stable_run and q_first[i] > 0 else None,
-            f"{variant}_saturated_fraction": float(sat_count[i] / (3 * rec_count[i])) if rec_count[i] else None,
-            f"{variant}_diverged_at_s": None if np.isnan(diverged_at[i]) else float(diverged_at[i]),
-        })
+        whole = bool(np.isnan(diverged_at[i])) and win > 0
+        out.append(variant_metrics(
+            variant, diverged_at_s=None if np.isnan(diverged_at[i]) else float(diverged_at[i]), window_ok=whole,
+            peak=float(peak[i]), rms=float(np.sqrt(sumsq[i] / win).max()) if win else None,
+            first_quarter=float(q_first[i]), last_quarter=float(q_last[i]),
+            saturated_fraction=float(sat_count[i] / (3 * rec_count[i])) if rec_count[i] else None,
+            tolerance_deg=tolerance_deg,
+        ))
     return out

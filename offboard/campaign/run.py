@@ -18,7 +18,7 @@ from offboard.control.params import ParamSet, load_param_set
 from offboard.experiments.runner import run_variant
 from offboard.experiments.scenario import Scenario
 
-__all__ = ["METRICS", "compute_batch", "compute_run"]
+__all__ = ["METRICS", "compute_batch", "compute_run", "variant_metrics"]
 
 METRICS = ("stable", "diverged", "peak_deg", "rms_deg", "growth", "saturated_fraction", "diverged_at_s")
 TIMING_COLUMNS = ("wall_s", "worker")
@@ -52,6 +52,28 @@ def _scenario(pset: ParamSet, spec: RunSpec) -> Scenario:
     return Scenario.from_param_set(pset).with_overrides(**changes)
 
 
+def variant_metrics(
+    v: str, *, diverged_at_s: float | None, window_ok: bool, peak: float | None, rms: float | None,
+    first_quarter: float | None, last_quarter: float | None, saturated_fraction: float | None,
+    tolerance_deg: float | None,
+) -> dict[str, Any]:
+    """One variant's columns, defined once for the reference and the fast path: stable = not diverged,
+    a non-empty metric window and (with a tolerance) the peak within it; growth = the last quarter's peak
+    over the first's (> 1: still growing at the end); missing values are nulls, not NaN."""
+    within = tolerance_deg is None or (peak is not None and peak <= tolerance_deg)
+    growth = (last_quarter / first_quarter if window_ok and first_quarter and last_quarter is not None
+              else None)
+    return {
+        f"{v}_diverged": diverged_at_s is not None,
+        f"{v}_stable": window_ok and within,
+        f"{v}_peak_deg": peak if window_ok else None,
+        f"{v}_rms_deg": rms if window_ok else None,
+        f"{v}_growth": growth,
+        f"{v}_saturated_fraction": saturated_fraction,
+        f"{v}_diverged_at_s": diverged_at_s,
+    }
+
+
 def compute_run(spec: RunSpec) -> dict[str, Any]:
     """The row of one run: run_id, params, the inputs, the seed, per variant the metrics, and timing."""
     t0 = time.perf_counter()
@@ -66,17 +88,16 @@ def compute_run(spec: RunSpec) -> dict[str, Any]:
             sel = tr.t_s >= spec.metric_from_s - 1e-12
             e = tr.error_deg[sel]
             ok = not tr.diverged and e.size > 0
-            peak = float(np.max(np.abs(e))) if ok else None
             quarter = max(1, e.shape[0] // 4)
-            first, last = (float(np.max(np.abs(e[:quarter]))), float(np.max(np.abs(e[-quarter:])))) if ok else (1, 1)
-            row[f"{v}_diverged"] = tr.diverged
-            within = spec.tolerance_deg is None or (peak is not None and peak <= spec.tolerance_deg)
-            row[f"{v}_stable"] = ok and within
-            row[f"{v}_peak_deg"] = peak
-            row[f"{v}_rms_deg"] = float(np.sqrt(np.mean(e * e, axis=0)).max()) if ok else None
-            row[f"{v}_growth"] = last / first if ok and first > 0 else None  # > 1: still growing at the end
-            row[f"{v}_saturated_fraction"] = float(np.mean(tr.saturated)) if tr.saturated.size else None
-            row[f"{v}_diverged_at_s"] = tr.diverged_at_s  # None: it did not (missing values are nulls, not NaN)
+            row.update(variant_metrics(
+                v, diverged_at_s=tr.diverged_at_s, window_ok=ok,
+                peak=float(np.max(np.abs(e))) if ok else None,
+                rms=float(np.sqrt(np.mean(e * e, axis=0)).max()) if ok else None,
+                first_quarter=float(np.max(np.abs(e[:quarter]))) if ok else None,
+                last_quarter=float(np.max(np.abs(e[-quarter:]))) if ok else None,
+                saturated_fraction=float(np.mean(tr.saturated)) if tr.saturated.size else None,
+                tolerance_deg=spec.tolerance_deg,
+            ))
     except Exception as exc:  # a design that cannot be built at this T, a bad scenario: a failed run, not a crash
         row["error"] = f"{type(exc).__name__}: {exc}"
     row["wall_s"] = time.perf_counter() - t0
