@@ -28,7 +28,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import NamedTuple, Protocol
 
 from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.kinematics import euler_rates_from_body_rates
@@ -73,6 +73,14 @@ class StepRecord(NamedTuple):
     u: Vec3
     saturated: tuple[bool, bool, bool]
     latency_s: float
+
+
+class StepSink(Protocol):
+    """Where a control step's internals go (telemetry): asked first, so a step it skips costs nothing."""
+
+    def due(self, t_ms: int) -> bool: ...
+
+    def on_step(self, rec: StepRecord) -> None: ...
 
 
 @dataclass(slots=True)
@@ -137,7 +145,7 @@ class FlightLoop:
         self._excite_ms: int | None = None
         self.last_sample_monotonic = -math.inf
         self.reference_offset: Vec3 = (0.0, 0.0, 0.0)  # added to the reference (live tuning: REF_*)
-        self.on_step: Callable[[StepRecord], None] | None = None  # telemetry of each control step
+        self.telemetry: StepSink | None = None  # controller internals, built only for the steps it wants
         self._staged: tuple[OutputSetup, Callable[[AttitudeController], AttitudeController]] | None = None
         self.retunes = 0
 
@@ -273,10 +281,11 @@ class FlightLoop:
             self._trip(f"diverged (attitude error {math.degrees(max(flown)):.1f}° on a flown axis)")
         st.controlled += 1
         self._send_u(u, euler, now_s, t_ms)
-        if self.on_step is not None:
+        sink = self.telemetry
+        if sink is not None and sink.due(t_ms):
             t2 = self.controller.ts_s ** 2
             d = out.d_hat
-            self.on_step(StepRecord(t_ms, ref, out.error_rad, out.v, (d[0] / t2, d[1] / t2, d[2] / t2), u,
+            sink.on_step(StepRecord(t_ms, ref, out.error_rad, out.v, (d[0] / t2, d[1] / t2, d[2] / t2), u,
                                     out.saturated, self.stats.last_latency_s))
 
     # -- helpers ----------------------------------------------------------------------------

@@ -403,7 +403,7 @@ class Supervisor:
         loop, spec, cfg = self.loop, self.spec, self.config
         assert loop is not None and spec is not None
         self.telemetry = Telemetry(self.session.send, cfg.telemetry_hz, named_groups=cfg.telemetry_names)
-        loop.on_step = self.telemetry.on_step
+        loop.telemetry = self.telemetry
         tuner = Tuner(
             self.pset,
             loop.controller.design,

@@ -70,11 +70,15 @@ class Telemetry:
         self._next_ms: int | None = None
         self.sent_ticks = 0
 
-    def on_step(self, rec: StepRecord) -> None:
+    def due(self, t_ms: int) -> bool:
+        """Whether the step at ``t_ms`` (vehicle clock) is one to send; a clock gone back > 60 s restarts."""
         if not self.rate_hz > 0:
-            return
-        if self._next_ms is not None and rec.t_ms < self._next_ms and rec.t_ms >= self._next_ms - 60_000:
-            return
+            return False
+        nxt = self._next_ms
+        return nxt is None or t_ms >= nxt or t_ms < nxt - 60_000
+
+    def on_step(self, rec: StepRecord) -> None:
+        """Send a step the flight loop found :meth:`due`."""
         self._next_ms = rec.t_ms + max(1, round(1000.0 / self.rate_hz))
         values = record_values(rec)
         clean = [x if math.isfinite(x) else 0.0 for x in values]
