@@ -19,9 +19,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
-import select
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -33,56 +31,10 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mav
 
+from offboard.experiments.loop_bench import TimingRelay, free_port
+
 STEPS = [(0.0, 0.0, 0.0), (2.0, 10.0, 0.0), (6.0, 0.0, 0.0), (10.0, 0.0, 10.0), (14.0, 0.0, 0.0)]
 DURATION_S = 18.0
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-class TimingRelay(threading.Thread):
-    """bridge → relay → service and back; matches ATTITUDE and SET_ATTITUDE_TARGET by time_boot_ms."""
-
-    def __init__(self) -> None:
-        super().__init__(daemon=True)
-        self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.a.bind(("127.0.0.1", 0))
-        self.b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.b.bind(("127.0.0.1", 0))
-        self.bridge_port = int(self.a.getsockname()[1])
-        self.service_port = free_port()
-        self.sent_at: dict[int, float] = {}
-        self.latency_s: list[float] = []
-        self.attitudes = 0
-        self.stop = threading.Event()
-        self._pa = mav.MAVLink(None)
-        self._pb = mav.MAVLink(None)
-        self._pa.robust_parsing = self._pb.robust_parsing = True
-
-    def run(self) -> None:
-        bridge_addr = None
-        while not self.stop.is_set():
-            ready, _, _ = select.select([self.a, self.b], [], [], 0.1)
-            for s in ready:
-                data, addr = s.recvfrom(65536)
-                now = time.perf_counter()
-                if s is self.a:
-                    bridge_addr = addr
-                    self.b.sendto(data, ("127.0.0.1", self.service_port))
-                    for m in self._pa.parse_buffer(data) or []:
-                        if m.get_type() == "ATTITUDE":
-                            self.attitudes += 1
-                            self.sent_at[int(m.time_boot_ms)] = now
-                elif bridge_addr is not None:
-                    self.a.sendto(data, bridge_addr)
-                    for m in self._pb.parse_buffer(data) or []:
-                        if m.get_type() == "SET_ATTITUDE_TARGET":
-                            t0 = self.sent_at.pop(int(m.time_boot_ms), None)
-                            if t0 is not None:
-                                self.latency_s.append(now - t0)
 
 
 def bridge(flavour: str, *urls: str) -> subprocess.Popen[bytes]:
@@ -123,14 +75,14 @@ def drain(m: Any) -> None:
 
 
 def fly_ours(flavour: str, rate: float, steps_file: Path) -> tuple[list[tuple[float, float, float]], TimingRelay]:
-    relay = TimingRelay()
+    relay = TimingRelay(measuring=True)
     relay.start()
     gp = free_port()
     br = bridge(flavour, f"udpout:127.0.0.1:{relay.bridge_port}", f"udpout:127.0.0.1:{gp}")
     try:
         g = gcs(gp)
         svc = subprocess.Popen(
-            [sys.executable, "-m", "offboard.cli", "run", "--connect", f"udpin:127.0.0.1:{relay.service_port}",
+            [sys.executable, "-m", "offboard.cli", "run", "--connect", f"udpin:127.0.0.1:{relay.peer_port}",
              "--engage", "--arm", "--configure", "--rate", str(rate), "--ref-file", str(steps_file),
              "--log-level", "WARNING"],
             stdout=subprocess.PIPE, text=True,

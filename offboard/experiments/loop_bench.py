@@ -28,33 +28,35 @@ import threading
 import time
 from typing import Any
 
-__all__ = ["PEERS", "bench_loop"]
+__all__ = ["PEERS", "TimingRelay", "bench_loop", "free_port"]
 
 PEERS = ("ours", "pymavlink", "floor")
 _ATTITUDE = b"\x1e\x00\x00"
 _SETPOINT = b"\x52\x00\x00"
 
 
-def _free_port() -> int:
+def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 
 
-class _Relay(threading.Thread):
-    def __init__(self) -> None:
+class TimingRelay(threading.Thread):
+    """bridge → relay → peer and back; stamps ATTITUDE in and the SET_ATTITUDE_TARGET with its time_boot_ms out."""
+
+    def __init__(self, *, measuring: bool = False) -> None:
         super().__init__(daemon=True)
         self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.a.bind(("127.0.0.1", 0))
         self.b = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.b.bind(("127.0.0.1", 0))
         self.bridge_port = int(self.a.getsockname()[1])
-        self.peer_port = _free_port()
+        self.peer_port = free_port()
         self.sent_at: dict[bytes, float] = {}
         self.latency_s: list[float] = []
         self.attitudes = 0
         self.answered = 0
-        self.measuring = False
+        self.measuring = measuring
         self.first_ms: int | None = None
         self.last_ms: int | None = None
         self.stop = threading.Event()
@@ -159,7 +161,7 @@ def _start_peer(peer: str, port: int, rate_hz: float) -> subprocess.Popen[bytes]
 
 
 def bench_loop(rate_hz: float, seconds: float, peer: str = "ours", warmup_s: float = 3.0) -> dict[str, Any]:
-    relay = _Relay()
+    relay = TimingRelay()
     relay.start()
     peer_proc = _start_peer(peer, relay.peer_port, rate_hz)
     time.sleep(0.3)
