@@ -14,6 +14,7 @@ from typing import Any
 
 from offboard.control.errors import ControlError
 from offboard.errors import DivergedError, OffboardError, UsageError
+from offboard.link.security_args import add_security_args, security_from_args
 
 __all__ = ["main"]
 
@@ -125,6 +126,7 @@ def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--arm-timeout", type=_positive_float, default=120.0, help="seconds to keep retrying to arm")
     p.add_argument("--status-interval", type=_positive_float, default=5.0, help="seconds between status lines")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    add_security_args(p)
 
 
 def _build_parser() -> argparse.ArgumentParser:
@@ -623,6 +625,7 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         tlog=getattr(args, "tlog", None),
         mqtt=getattr(args, "mqtt", None),
         mqtt_reference=getattr(args, "mqtt_reference", False),
+        security=security_from_args(args),
     )
     return pset, config
 

@@ -35,6 +35,7 @@ from offboard.link.frames import (
 )
 from offboard.link.mavlink import Codec, MAVLinkMessage, mavlink
 from offboard.link.params import ParamError, ParamTable, param_id_str
+from offboard.link.security import LinkSecurity
 from offboard.link.transport import Link, parse_url
 from sim_bridge import telemetry
 from sim_bridge.autopilot import ACCEPTED, DENIED, FORCE_ARM_MAGIC, Autopilot
@@ -78,6 +79,7 @@ class BridgeConfig:
     sysid: int = 1
     compid: int = 1
     lockstep: bool = False
+    security: LinkSecurity = field(default_factory=LinkSecurity)  # signing key, sysid allowlist
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255 or not 1 <= self.compid <= 255:
@@ -107,7 +109,8 @@ class SimBridge:
         self.params: ParamTable = build_param_table(config.pset, self.flavour.name)
         self.ap = Autopilot(self.flavour, self.params, config.pset.vehicle)
         self.links: list[Link] = [
-            Link(parse_url(u), Codec(config.sysid, config.compid), self._on_message, index=i)
+            Link(parse_url(u), Codec(config.sysid, config.compid), self._on_message, index=i,
+                 security=config.security)
             for i, u in enumerate(config.urls)
         ]
         self._streams: dict[int, _LinkStreams] = {}
@@ -182,6 +185,11 @@ class SimBridge:
                 t.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)
             await self.close()
+            st = self.status()
+            log.info("stopped after %d steps: %d malformed frames, %d refused for signing, %d from systems not "
+                     "allowed, %d from a second address; setpoints %d accepted, %d rejected", st["steps"],
+                     st["parse_errors"], st["signing_refused"], st["sysid_refused"], st["route_conflicts"],
+                     st["setpoints_accepted"], st["setpoints_rejected"])
 
     # -- clocks ----------------------------------------------------------------------------
     async def _heartbeat_loop(self) -> None:
@@ -519,6 +527,9 @@ class SimBridge:
             "overrun_steps": self.overrun_steps,
             "forwarded": self.forwarded,
             "parse_errors": sum(lk.parse_errors for lk in self.links),
+            "signing_refused": sum(lk.signing_refused for lk in self.links),
+            "sysid_refused": sum(lk.sysid_refused for lk in self.links),
+            "route_conflicts": sum(lk.route_conflicts for lk in self.links),
             "setpoints_accepted": self.ap.counters.setpoints_accepted,
             "setpoints_rejected": self.ap.counters.setpoints_rejected,
         }

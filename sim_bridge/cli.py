@@ -11,6 +11,8 @@ from collections.abc import Sequence
 
 from offboard.control.errors import ControlError
 from offboard.control.params import ParamSet, load_param_set, parse_param_set
+from offboard.errors import OffboardError
+from offboard.link.security_args import add_security_args, security_from_args
 
 __all__ = ["main"]
 
@@ -42,6 +44,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--lockstep", action="store_true", help="advance one control sample per received setpoint")
     p.add_argument("--params", help="parameter file or shipped set (vehicle, limits, [scenario] start/disturbance)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    add_security_args(p)
     return p
 
 
@@ -61,8 +64,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             sysid=args.sysid,
             compid=args.compid,
             lockstep=args.lockstep,
+            security=security_from_args(args),
         )
-    except (ControlError, ValueError) as exc:
+    except (ControlError, OffboardError, ValueError) as exc:
         print(f"sim-bridge: error: {exc}", file=sys.stderr)
         return 2
 

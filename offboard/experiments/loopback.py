@@ -176,7 +176,7 @@ async def _reset_plant(session: AutopilotSession) -> None:
     """Disarm and put the plant back at SIM_INIT_* (SIM_RESET is a trigger: it reads back 0)."""
     await session.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)  # HEARTBEAT may lag: always ask
     wire = encode_param_value(session.flavour or "px4", 1, M.MAV_PARAM_TYPE_INT32)
-    session.send(M.MAVLink_param_set_message(*session.target, b"SIM_RESET", wire, M.MAV_PARAM_TYPE_INT32))
+    session.send_to_autopilot(M.MAVLink_param_set_message(*session.target, b"SIM_RESET", wire, M.MAV_PARAM_TYPE_INT32))
     await session.get_param("SIM_RESET")
 
 
@@ -187,7 +187,7 @@ async def _stream_and_engage(session: AutopilotSession, output: OutputEncoder, e
     unsubscribe = session.subscribe("ATTITUDE", lambda m: got.put_nowait(None))
     try:
         for _ in range(5):
-            session.send(output.message((0.0, 0.0, 0.0), euler0, 0, session.target))
+            session.send_to_autopilot(output.message((0.0, 0.0, 0.0), euler0, 0, session.target))
             await asyncio.wait_for(got.get(), 2.0)
     except TimeoutError:
         raise LoopbackError("the plant does not answer setpoints: is sim-bridge running with --lockstep?") from None
@@ -282,7 +282,7 @@ async def _fly_variant(
     )
     t0 = asyncio.get_running_loop().time()
     try:
-        result = await loop.run(first_attitude=lambda: session.send(request))
+        result = await loop.run(first_attitude=lambda: session.send_to_autopilot(request))
     except TimeoutError as exc:
         raise LoopbackError(f"{variant}: {exc}") from None
     wall = asyncio.get_running_loop().time() - t0

@@ -56,7 +56,9 @@ class Parser:
     """Bytes → messages for one byte stream (one UDP peer or one TCP connection).
 
     Malformed input (bad CRC, bad prefix, unknown ids, truncated frames) never raises: it is
-    counted in ``errors`` and dropped.
+    counted in ``errors`` and dropped. With a signing state (:mod:`offboard.link.security`), a frame
+    its policy refuses (unsigned or wrongly signed where a signature is required) is counted in
+    ``refused`` instead.
 
     Datagram links (``feed(..., datagram=True)``): pymavlink, MAVSDK, PX4 and ArduPilot write
     whole frames per UDP datagram, but a serial-to-UDP bridge may split one. So an incomplete
@@ -66,16 +68,25 @@ class Parser:
     plain stream parser (pymavlink's, the C library's) does.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, signing: Any = None) -> None:
+        self._signing = signing  # a shared mavlink.MAVLinkSigning, or None
         self._mav = self._new()
         self.errors = 0
+        self.refused = 0
         self.received = 0
 
-    @staticmethod
-    def _new() -> Any:
+    def _new(self) -> Any:
         mav = mavlink.MAVLink(None)
         mav.robust_parsing = True
+        if self._signing is not None:
+            mav.signing = self._signing
         return mav
+
+    def _count_bad(self, reason: str) -> None:
+        if "signature" in reason:
+            self.refused += 1
+        else:
+            self.errors += 1
 
     @property
     def pending(self) -> int:
@@ -89,8 +100,8 @@ class Parser:
             # pymavlink's byte-at-a-time state machine — the same message, ~a third of the parse time
             try:
                 m = self._mav.decode(bytearray(data))
-            except mavlink.MAVError:
-                self.errors += 1
+            except mavlink.MAVError as exc:
+                self._count_bad(str(exc))
                 return out
             except Exception as exc:  # pymavlink raises a few non-MAVError exceptions on garbage
                 log.debug("frame dropped after %r", exc)
@@ -111,7 +122,7 @@ class Parser:
             return out
         for m in msgs:
             if m.get_type() == "BAD_DATA":
-                self.errors += 1
+                self._count_bad(str(getattr(m, "reason", "")))
                 continue
             self.received += 1
             out.append(m)

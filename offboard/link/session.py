@@ -32,6 +32,7 @@ from pymavlink import mavutil
 from offboard.errors import CommandRejectedError, LinkTimeoutError, ParamRefusedError
 from offboard.link.mavlink import Codec, MAVLinkMessage, mavlink
 from offboard.link.params import Flavour, decode_param_value, encode_param_value, param_id_str
+from offboard.link.security import LinkSecurity
 from offboard.link.transport import Link, parse_url
 
 __all__ = ["AutopilotSession", "CommandRejectedError", "LinkTimeoutError", "ParamRefusedError", "is_autopilot"]
@@ -71,11 +72,12 @@ class AutopilotSession:
         sysid: int | None = None,
         compid: int = MAV_COMP_ID_ONBOARD_COMPUTER,
         target: tuple[int, int] | None = None,
+        security: LinkSecurity | None = None,
     ) -> None:
         """``target`` None: adopt the first autopilot heard; ``sysid`` None: take the target's system id."""
         self._follow_sysid = sysid is None
         own = sysid if sysid is not None else (target[0] if target is not None else 1)
-        self.link = Link(parse_url(url), Codec(own, compid), self._on_message)
+        self.link = Link(parse_url(url), Codec(own, compid), self._on_message, security=security)
         self._discover = target is None
         self.target: tuple[int, int] = target if target is not None else (0, 0)
         self.heartbeat: MAVLinkMessage | None = None
@@ -170,7 +172,12 @@ class AutopilotSession:
         return lambda: self._listeners.get(mtype, []).remove(fn)
 
     def send(self, msg: MAVLinkMessage) -> None:
+        """To every peer of the link (heartbeats, telemetry, parameter values)."""
         self.link.send(msg)
+
+    def send_to_autopilot(self, msg: MAVLinkMessage) -> None:
+        """To the autopilot only (setpoints, commands, parameter requests): the peer it was heard from."""
+        self.link.send(msg, to=self.target)
 
     # -- commands ----------------------------------------------------------------------------
     async def command(self, command: int, *params: float, timeout: float = 1.0, retries: int = 3) -> int:
@@ -181,7 +188,7 @@ class AutopilotSession:
         for attempt in range(retries):
             fut: asyncio.Future[int] = asyncio.get_running_loop().create_future()
             self._acks[command] = fut
-            self.link.send(mavlink.MAVLink_command_long_message(*self.target, command, attempt, *p))
+            self.send_to_autopilot(mavlink.MAVLink_command_long_message(*self.target, command, attempt, *p))
             try:
                 return await asyncio.wait_for(fut, timeout)
             except TimeoutError:
@@ -218,7 +225,7 @@ class AutopilotSession:
         """Read one parameter by name; integers decoded by the flavour's encoding."""
         pv = await self._param_request(
             name,
-            lambda: self.link.send(mavlink.MAVLink_param_request_read_message(*self.target, name.encode(), -1)),
+            lambda: self.send_to_autopilot(mavlink.MAVLink_param_request_read_message(*self.target, name.encode(), -1)),
             timeout,
             retries,
         )
@@ -234,7 +241,7 @@ class AutopilotSession:
         wire = encode_param_value(self.flavour or "px4", value, ptype)
         pv = await self._param_request(
             name,
-            lambda: self.link.send(mavlink.MAVLink_param_set_message(*self.target, name.encode(), wire, ptype)),
+            lambda: self.send_to_autopilot(mavlink.MAVLink_param_set_message(*self.target, name.encode(), wire, ptype)),
             timeout,
             retries,
         )

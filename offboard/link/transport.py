@@ -11,6 +11,16 @@
 
 A :class:`Link` turns bytes into messages with one parser per peer, and messages into bytes
 with the link's own sequence number. It never raises on bad input; it counts it.
+
+Routing (MAVLink's own rule): a message for one system (``send(msg, to=(sysid, compid))``) goes
+only to the peer that system was heard from, not to every peer of the link; broadcasts
+(heartbeats, telemetry, parameter values) go to all. A (system, component) is bound to the first
+peer it was heard from while that peer lives: the same ids arriving from a second address are
+dropped and counted (``route_conflicts``) — otherwise one spoofed frame would redirect our
+setpoints and feed the controller. Peers a UDP link learned from their traffic expire after
+``PEER_EXPIRY_S`` of silence (a ``udpout`` target never does), which frees their bindings.
+
+Who may talk to it: :class:`~offboard.link.security.LinkSecurity` (signing, a sysid allowlist).
 """
 
 from __future__ import annotations
@@ -25,6 +35,7 @@ from typing import Any, Literal
 
 from offboard.errors import UsageError
 from offboard.link.mavlink import Codec, MAVLinkMessage, Parser
+from offboard.link.security import LinkSecurity, new_signing_state
 
 __all__ = ["Link", "LinkUrl", "parse_url"]
 
@@ -33,6 +44,8 @@ log = logging.getLogger(__name__)
 Scheme = Literal["udpout", "udpin", "tcpin", "tcp", "serial"]
 Peer = tuple[str, int]
 MAX_UDP_PEERS = 16
+PEER_EXPIRY_S = 10.0  # a learned UDP peer silent this long is no longer sent to
+_FIXED = float("inf")
 
 
 @dataclass(frozen=True, slots=True)
@@ -96,12 +109,27 @@ MessageHandler = Callable[["Link", MAVLinkMessage], None]
 class Link:
     """One MAVLink link (one ``--connect``), with its peers, parsers and encoder."""
 
-    def __init__(self, url: LinkUrl, codec: Codec, on_message: MessageHandler, index: int = 0) -> None:
+    def __init__(
+        self,
+        url: LinkUrl,
+        codec: Codec,
+        on_message: MessageHandler,
+        index: int = 0,
+        security: LinkSecurity | None = None,
+    ) -> None:
         self.url = url
         self.index = index
         self.codec = codec
         self._on_message = on_message
+        self.security = security or LinkSecurity()
+        self._signing = new_signing_state(self.security)
+        if self._signing is not None:
+            codec.mav.signing = self._signing  # one state: our timestamps stay ahead of every peer's
         self._parsers: dict[object, Parser] = {}
+        self._routes: dict[tuple[int, int], object] = {}  # (sysid, compid) → the peer last heard from
+        self.sysid_refused = 0
+        self.route_conflicts = 0
+        self._next_expiry = 0.0
         self.recorder: Callable[[bytes, bool], None] | None = None  # (frame, sent?) for a flight record
         self._udp: asyncio.DatagramTransport | None = None
         self._udp_peers: dict[Peer, float] = {}
@@ -120,6 +148,11 @@ class Link:
         return sum(p.errors for p in self._parsers.values())
 
     @property
+    def signing_refused(self) -> int:
+        """Frames refused for a missing or wrong signature (the link has a key)."""
+        return sum(p.refused for p in self._parsers.values())
+
+    @property
     def peer_count(self) -> int:
         return len(self._udp_peers) + len(self._tcp_writers)
 
@@ -132,7 +165,7 @@ class Link:
             transport, _ = await loop.create_datagram_endpoint(lambda: _UdpProtocol(self), local_addr=local)
             self._udp = transport
             if u.scheme == "udpout":
-                self._udp_peers[(u.host, u.port)] = float("inf")  # the fixed target never expires
+                self._udp_peers[(u.host, u.port)] = _FIXED  # the fixed target never expires
         elif u.scheme == "tcpin":
             self._tcp_server = await asyncio.start_server(self._serve_tcp, u.host, u.port)
         elif u.scheme == "serial":
@@ -191,11 +224,50 @@ class Link:
         return None
 
     # -- sending -----------------------------------------------------------------------------
-    def send(self, msg: MAVLinkMessage) -> None:
-        """Encode with this link's codec and send to every peer."""
-        self.send_bytes(self.codec.encode(msg))
+    def send(self, msg: MAVLinkMessage, to: tuple[int, int] | None = None) -> None:
+        """Encode with this link's codec; send to the peer ``to`` (sysid, compid) was heard from, else to all."""
+        self.send_bytes(self.codec.encode(msg), to)
 
-    def send_bytes(self, data: bytes) -> None:
+    def _send_to_peer(self, data: bytes, peer: object) -> bool:
+        """One peer (a UDP address or a TCP connection); False if it is gone."""
+        if peer in self._udp_peers and self._udp is not None and not self._udp.is_closing():
+            try:
+                self._udp.sendto(data, peer)
+            except OSError:
+                self.send_errors += 1
+                return True
+            self.bytes_sent += len(data)
+            return True
+        w = self._tcp_writers.get(peer)
+        if w is not None and not w.is_closing():
+            w.write(data)
+            self.bytes_sent += len(data)
+            return True
+        return False
+
+    def _alive(self, peer: object) -> bool:
+        return peer in self._udp_peers or peer in self._tcp_writers or peer == "serial"
+
+    def _expire_peers(self, now: float) -> None:
+        self._next_expiry = now + 1.0
+        for peer, seen in list(self._udp_peers.items()):
+            if seen != _FIXED and now - seen > PEER_EXPIRY_S:
+                log.info("%s: peer %s:%d silent for %.0f s, no longer sent to", self, *peer, now - seen)
+                del self._udp_peers[peer]
+                self._parsers.pop(peer, None)
+                for route in [r for r, p in self._routes.items() if p == peer]:
+                    del self._routes[route]
+
+    def send_bytes(self, data: bytes, to: tuple[int, int] | None = None) -> None:
+        now = time.monotonic()
+        if now >= self._next_expiry:
+            self._expire_peers(now)
+        if to is not None and self._serial is None:
+            peer = self._routes.get(to)
+            if peer is not None and self._send_to_peer(data, peer):
+                if self.recorder is not None:
+                    self.recorder(data, True)
+                return
         delivered = False
         if self._serial is not None:
             try:
@@ -229,10 +301,22 @@ class Link:
     def _feed(self, peer: object, data: bytes, datagram: bool = False) -> None:
         parser = self._parsers.get(peer)
         if parser is None:
-            parser = self._parsers[peer] = Parser()
+            parser = self._parsers[peer] = Parser(self._signing)
+        sec = self.security
         for msg in parser.feed(data, datagram=datagram):
             if self.recorder is not None:
                 self.recorder(bytes(msg.get_msgbuf()), False)
+            src = (msg.get_srcSystem(), msg.get_srcComponent())
+            if sec.allow_sysids is not None and not sec.allows_sender(msg.get_msgId(), src[0]):
+                self.sysid_refused += 1
+                log.debug("%s: %s from system %d refused (not in the allowlist)", self, msg.get_type(), src[0])
+                continue
+            route = self._routes.get(src)
+            if route != peer:
+                if route is not None and self._alive(route):
+                    self.route_conflicts += 1  # the same system from a second address: a spoof, or a loop
+                    continue
+                self._routes[src] = peer
             try:
                 self._on_message(self, msg)
             except Exception:  # a handler bug must not kill the link
@@ -241,12 +325,12 @@ class Link:
     def _udp_datagram(self, data: bytes, addr: Peer) -> None:
         peer = (addr[0], addr[1])
         if peer not in self._udp_peers and len(self._udp_peers) >= MAX_UDP_PEERS:
-            learned = [p for p, t in self._udp_peers.items() if t != float("inf")]
+            learned = [p for p, t in self._udp_peers.items() if t != _FIXED]
             oldest = min(learned, key=lambda p: self._udp_peers[p], default=None)
             if oldest is not None:
                 del self._udp_peers[oldest]
                 self._parsers.pop(oldest, None)
-        if self._udp_peers.get(peer) != float("inf"):
+        if self._udp_peers.get(peer) != _FIXED:
             self._udp_peers[peer] = time.monotonic()
         self._feed(peer, data, datagram=True)
 

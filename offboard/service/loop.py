@@ -134,7 +134,7 @@ class ControlLoop:
             # not a new sample: a repeat (or a streamed ATTITUDE from inside the plant's sample)
             lost = time.monotonic() - self._last_sent_s > RESEND_AFTER_S
             if t_ms == self._last_time_ms and self._last_msg is not None and lost:
-                self._session.send(self._last_msg)  # our setpoint was lost: the plant is still waiting
+                self._session.send_to_autopilot(self._last_msg)  # our setpoint was lost: the plant is still waiting
                 self._last_sent_s = time.monotonic()
                 self._resent += 1
             return
@@ -155,7 +155,7 @@ class ControlLoop:
         if not out.valid:
             self._invalid += 1
         out_msg = self._output.message(out.u, ang, round(t * 1e6), self._session.target)
-        self._session.send(out_msg)
+        self._session.send_to_autopilot(out_msg)
         self._last_sent_s = time.monotonic()
         self._last_msg = out_msg
         if self._recorder is not None:

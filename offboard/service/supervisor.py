@@ -56,6 +56,7 @@ from offboard.link.flavours import (
 )
 from offboard.link.mavlink import mavlink
 from offboard.link.params import ParamError
+from offboard.link.security import LinkSecurity
 from offboard.link.session import AutopilotSession
 from offboard.link.tlog import TlogWriter
 from offboard.service.flight import Envelope, FlightLoop
@@ -113,6 +114,7 @@ class RunConfig:
     tlog: Path | None = None  # flight record of every frame sent and received
     mqtt: str | None = None  # mqtt://HOST:PORT: JSON telemetry per vehicle sysid
     mqtt_reference: bool = False  # take reference offsets from offboard/SYSID/reference
+    security: LinkSecurity = field(default_factory=LinkSecurity)  # signing key, sysid allowlist
 
 
 Mission = Callable[["Supervisor"], Awaitable[None]]
@@ -124,7 +126,7 @@ class Supervisor:
         self.pset = pset
         self.config = config
         self.mission = mission
-        self.session = AutopilotSession(config.connect)
+        self.session = AutopilotSession(config.connect, security=config.security)
         self.spec: FlavourSpec | None = None
         self.loop: FlightLoop | None = None
         self.measured_rate_hz: float | None = None
@@ -165,6 +167,11 @@ class Supervisor:
             raise eg.exceptions[0] from None
         finally:
             await self.session.close()
+            lk = self.session.link
+            if lk.parse_errors or lk.signing_refused or lk.sysid_refused or lk.route_conflicts:
+                print(f"frames refused: {lk.parse_errors} malformed, {lk.signing_refused} unsigned or wrongly signed, "
+                      f"{lk.sysid_refused} from systems not allowed, {lk.route_conflicts} from a second address",
+                      flush=True)
             if tlog is not None:
                 tlog.close()
                 print(f"flight record: {tlog.sent} frames sent, {tlog.received} received -> {tlog.path}", flush=True)
@@ -299,7 +306,7 @@ class Supervisor:
         result_text = _result_name(result)
         if self.spec is not None and self.spec.name == "ardupilot":  # older firmware: the data-stream groups
             stream = M.MAV_DATA_STREAM_EXTRA1 if msgid == M.MAVLINK_MSG_ID_ATTITUDE else M.MAV_DATA_STREAM_POSITION
-            s.send(M.MAVLink_request_data_stream_message(*s.target, stream, round(rate_hz), 1))
+            s.send_to_autopilot(M.MAVLink_request_data_stream_message(*s.target, stream, round(rate_hz), 1))
             log.info("SET_MESSAGE_INTERVAL for %s answered %s: asked with REQUEST_DATA_STREAM", name, result_text)
             return
         (log.warning if required else log.info)("SET_MESSAGE_INTERVAL for %s answered %s", name, result_text)
@@ -354,7 +361,7 @@ class Supervisor:
             ctl,
             vertical,
             self.config.reference,
-            send=self.session.send,
+            send=self.session.send_to_autopilot,
             target=lambda: self.session.target,
             axes=self.config.axes,
             envelope=self.config.envelope,
@@ -526,7 +533,9 @@ class Supervisor:
                 last = _result_name(result)
             except LinkTimeoutError:
                 pass
-            s.send(M.MAVLink_command_long_message(*s.target, M.MAV_CMD_REQUEST_MESSAGE, 0, 0, 0, 0, 0, 0, 0, 0))
+            s.send_to_autopilot(
+                M.MAVLink_command_long_message(*s.target, M.MAV_CMD_REQUEST_MESSAGE, 0, 0, 0, 0, 0, 0, 0, 0)
+            )
             with contextlib.suppress(LinkTimeoutError):
                 await s.wait_until(lambda: s.mode == name, min(0.6, max(0.05, deadline - time.monotonic())), name)
 
@@ -675,10 +684,12 @@ class Supervisor:
         loop = self.loop
         assert loop is not None
         st = loop.stats
+        link = self.session.link
         rate = loop.clock.rate_hz
         log.info(
             "%s; %s; ATTITUDE %.1f Hz; %d samples (%d in control, %d standby, %d invalid, %d gaps, "
-            "%d early, %d late or doubled); step ≤ %.2f ms",
+            "%d early, %d late or doubled); step ≤ %.2f ms; frames refused: %d malformed, %d signing, %d sysid, "
+            "%d second address",
             "in control" if loop.in_control else "standby",
             self.session.mode,
             rate or 0.0,
@@ -690,4 +701,8 @@ class Supervisor:
             st.early,
             st.ignored,
             st.max_latency_s * 1000.0,
+            link.parse_errors,
+            link.signing_refused,
+            link.sysid_refused,
+            link.route_conflicts,
         )

@@ -168,8 +168,9 @@ class Vehicle:
 def vehicle(start_bridge: Callable[..., Bridge]) -> Iterator[Callable[..., Vehicle]]:
     opened: list[Any] = []
 
-    def make(*bridge_args: str, relay: UdpRelay | None = None) -> Vehicle:
-        """``relay``: the service's link goes through it (the bridge sends to the relay)."""
+    def make(*bridge_args: str, relay: UdpRelay | None = None, gcs_key: bytes | None = None) -> Vehicle:
+        """``relay``: the service's link goes through it (the bridge sends to the relay); ``gcs_key``: the GCS
+        signs with it (pymavlink's signing)."""
         service_port, gcs_port = free_port(), free_port()
         first = relay.bridge_port if relay is not None else service_port
         b = start_bridge(
@@ -182,6 +183,8 @@ def vehicle(start_bridge: Callable[..., Bridge]) -> Iterator[Callable[..., Vehic
             f"udpin:127.0.0.1:{gcs_port}", source_system=255, source_component=190, dialect="ardupilotmega"
         )
         opened.append(gcs)
+        if gcs_key is not None:
+            gcs.setup_signing(gcs_key, sign_outgoing=True)
         hb = gcs.wait_heartbeat(timeout=15)
         assert hb is not None, f"no HEARTBEAT from sim-bridge:\n{b.log_text()}"
         gcs.target_system, gcs.target_component = 1, 1
