@@ -98,7 +98,7 @@ def fly_ours(flavour: str, rate: float, steps_file: Path) -> tuple[list[tuple[fl
         svc.wait(timeout=10)
         return rows, relay
     finally:
-        relay.stop.set()
+        relay.close()
         br.terminate()
         br.wait()
 

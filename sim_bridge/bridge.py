@@ -36,6 +36,7 @@ from offboard.link.frames import (
 from offboard.link.mavlink import Codec, MAVLinkMessage, mavlink
 from offboard.link.params import ParamError, ParamTable, param_id_str
 from offboard.link.security import LinkSecurity
+from offboard.link.throttle import Throttle
 from offboard.link.transport import Link, parse_url
 from sim_bridge import telemetry
 from sim_bridge.autopilot import ACCEPTED, DENIED, FORCE_ARM_MAGIC, Autopilot
@@ -123,6 +124,7 @@ class SimBridge:
         self.overrun_steps = 0
         self.forwarded = 0
         self._warned: dict[str, float] = {}
+        self._refusals = Throttle(per_s=2.0)
         self._lockstep_last_step_wall = 0.0
         self._stopping = asyncio.Event()
         self.params.on_change(self._param_changed)
@@ -489,15 +491,17 @@ class SimBridge:
     def _on_param_set(self, link: Link, msg: MAVLinkMessage) -> None:
         name = param_id_str(msg.param_id)
         if name not in self.params:
-            self._warn_once("pset:" + name, f"Param set: unknown parameter {name}")
+            self._warn_once("pset", f"Param set: unknown parameter {name}")  # one key: random names stay bounded
             self._param_error(link, msg, name, -1, M.MAV_PARAM_ERROR_DOES_NOT_EXIST)
             return
         try:
             value = self.params.decode_set(name, float(msg.param_value), int(msg.param_type))
             self.params.set(name, value)
         except ParamError as exc:
-            self._statustext(M.MAV_SEVERITY_WARNING, f"Param rejected: {exc}"[:50])
-            log.warning("param set refused: %s", exc)
+            if self._refusals.allow():  # a storm of bad sets must not become a storm of STATUSTEXT and log lines
+                more = self._refusals.take_suppressed()
+                self._statustext(M.MAV_SEVERITY_WARNING, f"Param rejected: {exc}"[:50])
+                log.warning("param set refused: %s%s", exc, f" ({more} more refused since the last)" if more else "")
             self._param_error(link, msg, name, self.params.index_of(name), M.MAV_PARAM_ERROR_VALUE_OUT_OF_RANGE)
         # answer every PARAM_SET, also a refused one (unchanged value), on every link
         self.broadcast(self.params.param_value_msg(name))

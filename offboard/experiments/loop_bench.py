@@ -26,6 +26,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 __all__ = ["PEERS", "TimingRelay", "bench_loop", "free_port"]
@@ -44,7 +45,8 @@ def free_port() -> int:
 class TimingRelay(threading.Thread):
     """bridge → relay → peer and back; stamps ATTITUDE in and the SET_ATTITUDE_TARGET with its time_boot_ms out."""
 
-    def __init__(self, *, measuring: bool = False) -> None:
+    def __init__(self, *, measuring: bool = False, on_setpoint: Callable[[bytes], None] | None = None) -> None:
+        """``on_setpoint``: called (on the relay's thread) with every datagram the peer sends towards the bridge."""
         super().__init__(daemon=True)
         self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.a.bind(("127.0.0.1", 0))
@@ -57,11 +59,25 @@ class TimingRelay(threading.Thread):
         self.attitudes = 0
         self.answered = 0
         self.measuring = measuring
+        self.on_setpoint = on_setpoint
         self.first_ms: int | None = None
         self.last_ms: int | None = None
         self.stop = threading.Event()
 
+    def close(self) -> None:
+        """Stop the thread; its sockets close with it."""
+        self.stop.set()
+        if self.is_alive():
+            self.join(timeout=2)
+
     def run(self) -> None:
+        try:
+            self._relay()
+        finally:
+            self.a.close()
+            self.b.close()
+
+    def _relay(self) -> None:
         bridge = None
         peer = ("127.0.0.1", self.peer_port)
         while not self.stop.is_set():
@@ -87,6 +103,8 @@ class TimingRelay(threading.Thread):
                 elif bridge is not None:
                     with contextlib.suppress(OSError):
                         self.a.sendto(data, bridge)
+                    if self.on_setpoint is not None:
+                        self.on_setpoint(data)
                     if v2 and data[7:10] == _SETPOINT:
                         t0 = self.sent_at.pop(data[10:14], None)
                         if t0 is not None:
@@ -179,7 +197,7 @@ def bench_loop(rate_hz: float, seconds: float, peer: str = "ours", warmup_s: flo
         time.sleep(0.05)
         cpu1 = {n: _proc(p.pid) for n, p in (("peer", peer_proc), ("bridge", bridge))}
     finally:
-        relay.stop.set()
+        relay.close()
         for p in (peer_proc, bridge):
             p.terminate()
         for p in (peer_proc, bridge):

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 from offboard.link.params import ParamError, ParamTable, param_id_str, shortest_float32
+from offboard.link.throttle import Throttle
 
 __all__ = ["ParamServer", "ParamServerStats"]
 
@@ -55,6 +56,7 @@ class ParamServer:
         self.stats = ParamServerStats()
         self._list_task: asyncio.Task[None] | None = None
         self.after_refusal: Callable[[], None] | None = None  # e.g. re-announce values restored
+        self._refusals = Throttle(per_s=5.0)  # STATUSTEXT / log lines about refused or unknown parameters
 
     # -- what arrives -------------------------------------------------------------------------
     def _for_us(self, msg: MAVLinkMessage, *, broadcast_ok: bool) -> bool:
@@ -85,7 +87,8 @@ class ParamServer:
         name = param_id_str(msg.param_id) if index < 0 else self.table.name_at(index)
         if name is None or name not in self.table:
             self.stats.unknown += 1
-            self.statustext(f"param read: no parameter {param_id_str(msg.param_id) or index}")
+            if self._refusals.allow():
+                self.statustext(f"param read: no parameter {param_id_str(msg.param_id) or index}")
             return
         self._send(self.table.param_value_msg(name))
 
@@ -96,7 +99,8 @@ class ParamServer:
         name = param_id_str(msg.param_id)
         if name not in self.table:
             self.stats.unknown += 1
-            self.statustext(f"param set: no parameter {name}")
+            if self._refusals.allow():
+                self.statustext(f"param set: no parameter {name}")
             return  # nothing to echo: the name is not ours
         try:
             value = self.table.decode_set(name, float(msg.param_value), int(msg.param_type))
@@ -108,8 +112,10 @@ class ParamServer:
             self.stats.accepted += 1
         except ParamError as exc:
             self.stats.refused += 1
-            self.statustext(str(exc), severity=mavlink.MAV_SEVERITY_WARNING)
-            log.warning("parameter set refused: %s", exc)
+            if self._refusals.allow():  # a storm of bad sets must not become a storm of STATUSTEXT and log lines
+                more = self._refusals.take_suppressed()
+                self.statustext(str(exc), severity=mavlink.MAV_SEVERITY_WARNING)
+                log.warning("parameter set refused: %s%s", exc, f" ({more} more since the last)" if more else "")
             self._send(self.table.param_value_msg(name))  # the unchanged value
             if self.after_refusal is not None:
                 self.after_refusal()
