@@ -22,6 +22,7 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 
+from offboard.experiments.fault_proxy import FaultProxy
 from tests.conftest import Bridge, UdpRelay, free_port, start_bridge
 
 __all__ = ["Bridge", "Service", "UdpRelay", "Vehicle", "free_port", "relay", "start_bridge", "vehicle"]
@@ -168,11 +169,15 @@ class Vehicle:
 def vehicle(start_bridge: Callable[..., Bridge]) -> Iterator[Callable[..., Vehicle]]:
     opened: list[Any] = []
 
-    def make(*bridge_args: str, relay: UdpRelay | None = None, gcs_key: bytes | None = None) -> Vehicle:
+    def make(*bridge_args: str, relay: UdpRelay | FaultProxy | None = None, gcs_key: bytes | None = None) -> Vehicle:
         """``relay``: the service's link goes through it (the bridge sends to the relay); ``gcs_key``: the GCS
         signs with it (pymavlink's signing)."""
         service_port, gcs_port = free_port(), free_port()
-        first = relay.bridge_port if relay is not None else service_port
+        first = service_port
+        if isinstance(relay, FaultProxy):
+            first = relay.vehicle_port
+        elif relay is not None:
+            first = relay.bridge_port
         b = start_bridge(
             *bridge_args,
             connect_urls=[f"udpout:127.0.0.1:{first}", f"udpout:127.0.0.1:{gcs_port}"],
