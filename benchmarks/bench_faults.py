@@ -7,9 +7,10 @@
   report: peak and RMS roll error on [8, 20] s, samples re-sent.
 * **realtime**: `offboard run --engage --arm --configure --rate 100 --tlog` (the shipped rates design at
   100 Hz) flies a real-time sim-bridge with the paper's disturbance (SIM_DIST_TYPE 2, from arming) for 21 s
-  through the same proxy; peak and RMS roll error on [8, 20] s after control began, from the flight
-  record's OFB_CTL telemetry (100 Hz); whether the service handed back (deadman) or the vehicle left
-  OFFBOARD on its own (the plant's failsafe).
+  through the same proxy; peak and RMS roll (reference 0) on [8, 20] s after control began, from the
+  vehicle's ATTITUDE in the flight record, on the vehicle's clock (what arrived; a delayed sample counts at
+  the time it was measured); whether the service handed back (deadman) or the vehicle left OFFBOARD on
+  its own (the plant's failsafe).
 
 Same faults both ways. Prints one row per run and, with --json, the rows as JSON.
 """
@@ -114,12 +115,13 @@ def realtime(faults: Faults, seed: int, seconds: float = 21.0) -> dict[str, Any]
     if "in control" not in text:
         return {**row, "error": text.strip().splitlines()[-1:]}
     rec = read_flight(tlog)
-    t = rec.t_ctl_s - rec.t_ctl_s[0]
-    w = (t >= 8.0) & (t <= 20.0)
-    e = rec.error_deg[w, 0]
+    # the vehicle's own roll (reference 0) on its own clock, so a delayed sample counts at the time it was
+    # measured; t = 0 when control began (the first OFB_CTL), within a sample of arming
+    t = rec.t_att_s - rec.t_ctl_s[0]
+    e = rec.attitude_deg[(t >= 8.0) & (t <= 20.0), 0]
     row.update(peak_deg=float(np.max(np.abs(e))) if e.size else None,
                rms_deg=float(math.sqrt(float(np.mean(e * e)))) if e.size else None,
-               telemetry_samples=int(e.size))
+               samples=int(e.size))
     return row
 
 

@@ -185,8 +185,8 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--workers", type=_positive_int)
     bench.add_argument("--rate", type=_positive_float, default=250.0, help="bench loop: ATTITUDE rate, Hz")
     bench.add_argument("--seconds", type=_positive_float, default=30.0, help="bench loop: seconds measured")
-    bench.add_argument("--peer", default="ours", choices=["ours", "pymavlink", "floor"],
-                       help="bench loop: our service, a minimal pymavlink loop, or a no-decode floor")
+    bench.add_argument("--peer", default="ours", choices=["ours", "pymavlink", "floor", "mavsdk"],
+                       help="bench loop: our service, a minimal pymavlink loop, a no-decode floor, or MAVSDK 4.x")
 
     run = sub.add_parser(
         "run",

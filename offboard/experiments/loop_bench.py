@@ -12,7 +12,11 @@ bytes only (msgid, and time_boot_ms at the start of both payloads), so it costs 
 Peers: ``ours`` — `offboard run --engage --arm --configure` (rates output, the shipped design at the rate);
 ``pymavlink`` — a minimal loop (recv_match ATTITUDE → set_attitude_target_send); ``floor`` — a client
 that answers each ATTITUDE datagram with a pre-encoded setpoint carrying its time_boot_ms, without
-decoding anything (its CRC is not recomputed: the bridge drops it; it measures the transport's floor).
+decoding anything (its CRC is not recomputed: the bridge drops it; it measures the transport's floor);
+``mavsdk`` — MAVSDK 4.x (its native API, as a companion computer): ``set_attitude_rate`` per
+``telemetry.attitude_euler``. MAVSDK stamps setpoints with its own clock, so its setpoint answers the
+latest unanswered ATTITUDE; its offboard plugin also re-sends the last setpoint at 20 Hz by itself, and a
+re-send that beats the answer is counted as it (a few per cent of samples at 250 Hz: it flatters MAVSDK).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from typing import Any
 
 __all__ = ["PEERS", "TimingRelay", "bench_loop", "free_port"]
 
-PEERS = ("ours", "pymavlink", "floor")
+PEERS = ("ours", "pymavlink", "floor", "mavsdk")
 _ATTITUDE = b"\x1e\x00\x00"
 _SETPOINT = b"\x52\x00\x00"
 
@@ -45,8 +49,16 @@ def free_port() -> int:
 class TimingRelay(threading.Thread):
     """bridge → relay → peer and back; stamps ATTITUDE in and the SET_ATTITUDE_TARGET with its time_boot_ms out."""
 
-    def __init__(self, *, measuring: bool = False, on_setpoint: Callable[[bytes], None] | None = None) -> None:
-        """``on_setpoint``: called (on the relay's thread) with every datagram the peer sends towards the bridge."""
+    def __init__(
+        self,
+        *,
+        measuring: bool = False,
+        on_setpoint: Callable[[bytes], None] | None = None,
+        match_latest: bool = False,
+    ) -> None:
+        """``on_setpoint``: called (on the relay's thread) with every datagram the peer sends towards the bridge;
+        ``match_latest``: a setpoint answers the latest unanswered ATTITUDE (a peer that stamps setpoints with
+        its own clock, as MAVSDK does) instead of the one whose time_boot_ms it carries."""
         super().__init__(daemon=True)
         self.a = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.a.bind(("127.0.0.1", 0))
@@ -60,6 +72,8 @@ class TimingRelay(threading.Thread):
         self.answered = 0
         self.measuring = measuring
         self.on_setpoint = on_setpoint
+        self.match_latest = match_latest
+        self._latest: float | None = None
         self.first_ms: int | None = None
         self.last_ms: int | None = None
         self.stop = threading.Event()
@@ -96,6 +110,7 @@ class TimingRelay(threading.Thread):
                     if v2 and data[7:10] == _ATTITUDE and self.measuring:
                         key = data[10:14]
                         self.sent_at[key] = now
+                        self._latest = now
                         self.attitudes += 1
                         ms = int.from_bytes(key, "little")
                         self.first_ms = ms if self.first_ms is None else self.first_ms
@@ -106,7 +121,10 @@ class TimingRelay(threading.Thread):
                     if self.on_setpoint is not None:
                         self.on_setpoint(data)
                     if v2 and data[7:10] == _SETPOINT:
-                        t0 = self.sent_at.pop(data[10:14], None)
+                        if self.match_latest:
+                            t0, self._latest = self._latest, None
+                        else:
+                            t0 = self.sent_at.pop(data[10:14], None)
                         if t0 is not None:
                             self.latency_s.append(now - t0)
                             self.answered += 1
@@ -164,6 +182,30 @@ while True:
 """
 
 
+_MAVSDK_PEER = """
+import asyncio, sys
+from mavsdk import ComponentType
+from mavsdk.asyncio import Configuration, Mavsdk
+from mavsdk.asyncio.plugins.offboard import OffboardAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+from mavsdk.plugins.offboard import AttitudeRate
+port, rate = int(sys.argv[1]), float(sys.argv[2])
+
+async def main():
+    cfg = Configuration.create_with_component_type(ComponentType.COMPANION_COMPUTER)
+    async with Mavsdk(cfg) as mav:
+        await mav.add_any_connection(f"udpin://127.0.0.1:{port}")
+        system = await mav.first_autopilot(timeout_s=15.0)
+        tel, off = TelemetryAsync(system), OffboardAsync(system)
+        await tel.set_rate_attitude_euler(rate)
+        hold = AttitudeRate(0.0, 0.0, 0.0, 0.5)
+        async for _ in tel.subscribe_attitude_euler():
+            await off.set_attitude_rate(hold)
+
+asyncio.run(main())
+"""
+
+
 def _start_peer(peer: str, port: int, rate_hz: float) -> subprocess.Popen[bytes]:
     py = sys.executable
     if peer == "ours":
@@ -173,13 +215,15 @@ def _start_peer(peer: str, port: int, rate_hz: float) -> subprocess.Popen[bytes]
         cmd = [py, "-c", _PYMAVLINK_PEER, str(port), f"{rate_hz:g}"]
     elif peer == "floor":
         cmd = [py, "-c", _FLOOR_PEER, str(port), f"{rate_hz:g}"]
+    elif peer == "mavsdk":
+        cmd = [py, "-c", _MAVSDK_PEER, str(port), f"{rate_hz:g}"]
     else:
         raise ValueError(f"peer must be one of {', '.join(PEERS)}")
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def bench_loop(rate_hz: float, seconds: float, peer: str = "ours", warmup_s: float = 3.0) -> dict[str, Any]:
-    relay = TimingRelay()
+    relay = TimingRelay(match_latest=peer == "mavsdk")
     relay.start()
     peer_proc = _start_peer(peer, relay.peer_port, rate_hz)
     time.sleep(0.3)

@@ -10,7 +10,7 @@ import sys
 import pytest
 
 
-@pytest.mark.parametrize("peer", ["ours", "pymavlink", "floor"])
+@pytest.mark.parametrize("peer", ["ours", "pymavlink", "floor", "mavsdk"])
 def test_bench_loop_measures_each_peer(peer: str) -> None:
     out = subprocess.run([sys.executable, "-m", "offboard.cli", "bench", "loop", "--rate", "200", "--seconds", "2",
                           "--peer", peer, "--json"], capture_output=True, text=True, timeout=120, check=False)
