@@ -70,6 +70,9 @@ class TimingRelay(threading.Thread):
         self.latency_s: list[float] = []
         self.attitudes = 0
         self.answered = 0
+        self.to_peer = 0  # every datagram passed, each way
+        self.from_peer = 0
+        self.to_peer_span: tuple[int, int] | None = None  # to_peer at the peer's first and last datagram
         self.measuring = measuring
         self.on_setpoint = on_setpoint
         self.match_latest = match_latest
@@ -107,6 +110,7 @@ class TimingRelay(threading.Thread):
                     bridge = addr
                     with contextlib.suppress(OSError):
                         self.b.sendto(data, peer)
+                        self.to_peer += 1
                     if v2 and data[7:10] == _ATTITUDE and self.measuring:
                         key = data[10:14]
                         self.sent_at[key] = now
@@ -116,6 +120,9 @@ class TimingRelay(threading.Thread):
                         self.first_ms = ms if self.first_ms is None else self.first_ms
                         self.last_ms = ms
                 elif bridge is not None:
+                    self.from_peer += 1
+                    first = self.to_peer if self.to_peer_span is None else self.to_peer_span[0]
+                    self.to_peer_span = (first, self.to_peer)
                     with contextlib.suppress(OSError):
                         self.a.sendto(data, bridge)
                     if self.on_setpoint is not None:
