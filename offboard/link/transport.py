@@ -126,7 +126,8 @@ class Link:
         if self._signing is not None:
             codec.mav.signing = self._signing  # one state: our timestamps stay ahead of every peer's
         self._parsers: dict[object, Parser] = {}
-        self._routes: dict[tuple[int, int], object] = {}  # (sysid, compid) → the peer last heard from
+        self._routes: dict[tuple[int, int], object] = {}  # (sysid, compid) → the peer it is bound to
+        self._retired = [0, 0]  # parse errors and signing refusals of parsers dropped with their peers
         self.sysid_refused = 0
         self.route_conflicts = 0
         self._next_expiry = 0.0
@@ -145,12 +146,19 @@ class Link:
 
     @property
     def parse_errors(self) -> int:
-        return sum(p.errors for p in self._parsers.values())
+        return self._retired[0] + sum(p.errors for p in self._parsers.values())
 
     @property
     def signing_refused(self) -> int:
         """Frames refused for a missing or wrong signature (the link has a key)."""
-        return sum(p.refused for p in self._parsers.values())
+        return self._retired[1] + sum(p.refused for p in self._parsers.values())
+
+    def _drop_parser(self, peer: object) -> None:
+        """Forget a peer's parser, keeping what it counted."""
+        parser = self._parsers.pop(peer, None)
+        if parser is not None:
+            self._retired[0] += parser.errors
+            self._retired[1] += parser.refused
 
     @property
     def peer_count(self) -> int:
@@ -254,7 +262,7 @@ class Link:
             if seen != _FIXED and now - seen > PEER_EXPIRY_S:
                 log.info("%s: peer %s:%d silent for %.0f s, no longer sent to", self, *peer, now - seen)
                 del self._udp_peers[peer]
-                self._parsers.pop(peer, None)
+                self._drop_parser(peer)
                 for route in [r for r, p in self._routes.items() if p == peer]:
                     del self._routes[route]
 
@@ -329,7 +337,7 @@ class Link:
             oldest = min(learned, key=lambda p: self._udp_peers[p], default=None)
             if oldest is not None:
                 del self._udp_peers[oldest]
-                self._parsers.pop(oldest, None)
+                self._drop_parser(oldest)
         if self._udp_peers.get(peer) != _FIXED:
             self._udp_peers[peer] = time.monotonic()
         self._feed(peer, data, datagram=True)
@@ -345,7 +353,7 @@ class Link:
             pass
         finally:
             self._tcp_writers.pop(key, None)
-            self._parsers.pop(key, None)
+            self._drop_parser(key)
             writer.close()
             log.info("%s: TCP client %s disconnected", self, key)
 
