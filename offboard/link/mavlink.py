@@ -8,6 +8,7 @@ connection machinery.
 from __future__ import annotations
 
 import logging
+import struct
 from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -42,6 +43,32 @@ class Codec:
 
 _STX = (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2)
 _SIGNATURE_LEN = 13
+
+
+_ATTITUDE_ID = b"\x1e\x00\x00"  # msgid 30, little-endian 24 bits, as in a MAVLink 2 header
+_ATTITUDE = mavlink.MAVLink_attitude_message
+_ATTITUDE_STRUCT = struct.Struct("<I6f")  # time_boot_ms, roll, pitch, yaw, rollspeed, pitchspeed, yawspeed
+_ATTITUDE_CRC_EXTRA = bytes([_ATTITUDE.crc_extra])
+
+
+def _decode_attitude(data: bytes) -> MAVLinkMessage | None:
+    """One unsigned MAVLink 2 ATTITUDE frame — the message every sample of the flight loop starts from —
+    decoded without pymavlink's generic ``decode``: the same message object (fields, header, CRC, buffer),
+    the same CRC check (None when it fails); a third of the time. Checked against ``decode`` in the tests."""
+    mlen = data[1]
+    end = 10 + mlen
+    crc = data[end] | (data[end + 1] << 8)
+    if mavlink.x25crc(data[1:end] + _ATTITUDE_CRC_EXTRA).crc != crc:
+        return None
+    payload = data[10:end] if mlen >= _ATTITUDE_STRUCT.size else data[10:end] + bytes(_ATTITUDE_STRUCT.size - mlen)
+    m = _ATTITUDE(*_ATTITUDE_STRUCT.unpack_from(payload))
+    buf = bytearray(data)
+    m._signed = False
+    m._msgbuf = buf
+    m._payload = buf[6:-2]  # what pymavlink's decode keeps (its offset, for both protocol versions)
+    m._crc = crc
+    m._header = mavlink.MAVLink_header(30, 0, data[3], mlen, data[4], data[5], data[6])
+    return m
 
 
 def _one_v2_frame(data: bytes) -> bool:
@@ -96,6 +123,14 @@ class Parser:
     def feed(self, data: bytes, *, datagram: bool = False) -> list[MAVLinkMessage]:
         out: list[MAVLinkMessage] = []
         if datagram and not self.pending and _one_v2_frame(data):
+            if data[7:10] == _ATTITUDE_ID and data[2] == 0 and self._signing is None:
+                att = _decode_attitude(data)
+                if att is None:
+                    self.errors += 1
+                    return out
+                self.received += 1
+                out.append(att)
+                return out
             # the usual datagram, one whole MAVLink 2 frame: decode it directly (CRC checked by decode), without
             # pymavlink's byte-at-a-time state machine — the same message, ~a third of the parse time
             try:

@@ -83,3 +83,46 @@ def test_one_frame_datagrams_take_the_direct_decode_and_agree_with_the_stream_pa
     assert len(p.feed(frame, datagram=True)) == 1  # and the next good one still arrives
     two = _heartbeat_frame(1) + _heartbeat_frame(2)
     assert [m.get_seq() for m in Parser().feed(two, datagram=True)] == [1, 2]
+
+
+_f32 = st.floats(width=32, allow_nan=True, allow_infinity=True)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    fields=st.tuples(st.integers(0, 2**32 - 1), _f32, _f32, _f32, _f32, _f32, _f32),
+    ids=st.tuples(st.integers(1, 255), st.integers(0, 255), st.integers(0, 255)),
+    flip=st.none() | st.tuples(st.integers(0, 10**6), st.integers(0, 7)),
+)
+def test_the_attitude_fast_path_decodes_exactly_what_pymavlink_decodes(
+    fields: tuple[int, float, float, float, float, float, float], ids: tuple[int, int, int],
+    flip: tuple[int, int] | None,
+) -> None:
+    """ATTITUDE (every sample's message) skips pymavlink's generic decode: same fields (NaN too), header,
+    buffer, payload and CRC — including payloads pymavlink's own packer trimmed of trailing zeros — and the
+    same refusal of a frame with a flipped bit."""
+    sysid, compid, seq = ids
+    enc = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    enc.seq = seq
+    frame = bytearray(enc.attitude_encode(*fields).pack(enc))
+    if flip is not None:
+        frame[1 + flip[0] % (len(frame) - 1)] ^= 1 << flip[1]
+    data = bytes(frame)
+    ref = mavlink.MAVLink(None)
+    try:
+        expected = ref.decode(bytearray(data))
+    except Exception:
+        expected = None
+    p = Parser()
+    got = p.feed(data, datagram=True)
+    if expected is None:  # the flip broke the CRC or the header
+        assert got == [] and p.errors == 1
+        return
+    assert len(got) == 1 and p.errors == 0
+    m = got[0]
+    for name in expected.get_fieldnames():
+        a, b = getattr(expected, name), getattr(m, name)
+        assert a == b or (a != a and b != b), name  # NaN == NaN here
+    for attr in ("get_msgbuf", "get_payload", "get_crc", "get_signed", "get_srcSystem", "get_srcComponent",
+                 "get_seq", "get_msgId"):
+        assert getattr(m, attr)() == getattr(expected, attr)(), attr
