@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -116,13 +118,15 @@ def test_the_attitude_fast_path_decodes_exactly_what_pymavlink_decodes(
     p = Parser()
     got = p.feed(data, datagram=True)
     if expected is None:  # the flip broke the CRC or the header
-        assert got == [] and p.errors == 1
+        # a broken length takes the stream path: counted (perhaps twice), or held as the start of a frame split
+        # across datagrams
+        assert got == [] and (p.errors >= 1 or p.pending > 0)
         return
     assert len(got) == 1 and p.errors == 0
     m = got[0]
     for name in expected.get_fieldnames():
         a, b = getattr(expected, name), getattr(m, name)
-        assert a == b or (a != a and b != b), name  # NaN == NaN here
+        assert a == b or (math.isnan(a) and math.isnan(b)), name
     for attr in ("get_msgbuf", "get_payload", "get_crc", "get_signed", "get_srcSystem", "get_srcComponent",
                  "get_seq", "get_msgId"):
         assert getattr(m, attr)() == getattr(expected, attr)(), attr
