@@ -56,6 +56,7 @@ _DIST_UNIT = {"torque": 0, "acceleration": 1, "channel": 2}
 TILT_LIMIT_RAD = math.radians(45.0)  # attitude mode: the largest roll/pitch setpoint sent
 INNER_LOOP_HZ = 500.0  # the bundled autopilot's attitude/rate loops in rates mode, like PX4's
 RATE_LIMIT_RAD_S = 3.5  # SIM_RATE_MAX: the autopilot clamps body-rate setpoints here
+LOSSY_LINK_RETRIES = 10
 
 
 @dataclass(frozen=True, slots=True)
@@ -313,7 +314,9 @@ async def _run(
     progress: Callable[[int], None] | None,
 ) -> tuple[ExperimentResult, dict[str, LoopbackStats]]:
     design = pset.design_at(scenario.ts_s)
-    session = AutopilotSession(connect or "udpin:127.0.0.1:0")  # 0: any free port, told to the bridge
+    # 0: any free port, told to the bridge. Ten tries per command and parameter (all idempotent): a HIL link
+    # made lossy on purpose (20 % each way fails one round trip in three) must not end the run in its setup
+    session = AutopilotSession(connect or "udpin:127.0.0.1:0", retries=LOSSY_LINK_RETRIES)
     proc: subprocess.Popen[bytes] | None = None
     await session.open()
     try:

@@ -73,8 +73,13 @@ class AutopilotSession:
         compid: int = MAV_COMP_ID_ONBOARD_COMPUTER,
         target: tuple[int, int] | None = None,
         security: LinkSecurity | None = None,
+        retries: int = 3,
     ) -> None:
-        """``target`` None: adopt the first autopilot heard; ``sysid`` None: take the target's system id."""
+        """``target`` None: adopt the first autopilot heard; ``sysid`` None: take the target's system id;
+        ``retries``: tries per command and parameter request (3, as MAVSDK and ground stations do)."""
+        if retries < 1:
+            raise ValueError(f"retries must be >= 1, got {retries}")
+        self.retries = retries
         self._follow_sysid = sysid is None
         own = sysid if sysid is not None else (target[0] if target is not None else 1)
         self.link = Link(parse_url(url), Codec(own, compid), self._on_message, security=security)
@@ -180,8 +185,10 @@ class AutopilotSession:
         self.link.send(msg, to=self.target)
 
     # -- commands ----------------------------------------------------------------------------
-    async def command(self, command: int, *params: float, timeout: float = 1.0, retries: int = 3) -> int:
-        """COMMAND_LONG to the target; the MAV_RESULT of its ACK (retried like MAVSDK does)."""
+    async def command(self, command: int, *params: float, timeout: float = 1.0, retries: int | None = None) -> int:
+        """COMMAND_LONG to the target; the MAV_RESULT of its ACK (retried like MAVSDK does: ``retries`` tries,
+        default the session's)."""
+        retries = self.retries if retries is None else retries
         p = [float(x) for x in params] + [0.0] * (7 - len(params))
         if len(p) != 7 or not all(math.isfinite(x) for x in p):
             raise ValueError(f"command {command}: need up to 7 finite parameters, got {params!r}")
@@ -203,7 +210,8 @@ class AutopilotSession:
             raise _rejected(command, result)
 
     # -- parameters --------------------------------------------------------------------------
-    async def _param_request(self, name: str, send: Callable[[], None], timeout: float, retries: int) -> Any:
+    async def _param_request(self, name: str, send: Callable[[], None], timeout: float, retries: int | None) -> Any:
+        retries = self.retries if retries is None else retries
         for _ in range(retries):
             fut: asyncio.Future[MAVLinkMessage] = asyncio.get_running_loop().create_future()
             self._params.setdefault(name, []).append(fut)
@@ -221,7 +229,7 @@ class AutopilotSession:
     def _decoded(self, pv: MAVLinkMessage) -> float:
         return decode_param_value(self.flavour or "px4", float(pv.param_value), int(pv.param_type))
 
-    async def get_param(self, name: str, timeout: float = 1.0, retries: int = 3) -> float:
+    async def get_param(self, name: str, timeout: float = 1.0, retries: int | None = None) -> float:
         """Read one parameter by name; integers decoded by the flavour's encoding."""
         pv = await self._param_request(
             name,
@@ -231,7 +239,7 @@ class AutopilotSession:
         )
         return self._decoded(pv)
 
-    async def set_param(self, name: str, value: float, timeout: float = 1.0, retries: int = 3) -> float:
+    async def set_param(self, name: str, value: float, timeout: float = 1.0, retries: int | None = None) -> float:
         """Set a parameter and confirm it from the PARAM_VALUE answer; raise ParamRefusedError if refused."""
         if not math.isfinite(value):
             raise ValueError(f"{name}: {value!r} is not a finite number")
