@@ -16,13 +16,15 @@ counts messages to tell time. Per sample, :meth:`SampleClock.classify` says:
 * ``"reboot"``    time_boot_ms went back by more than ``reboot_jump_s`` (the autopilot rebooted)
                   or forward after a silence longer than ``stale_s``: reset, start over.
 
-The measured rate (:attr:`rate_hz`) is the mean over a sliding window of time_boot_ms, not the
-median gap: with PX4's 8/12 ms alternation the median is 12 ms while the rate is 100 Hz.
+The measured rate (:attr:`rate_hz`) is the mean gap over a sliding window of time_boot_ms — not the
+median gap (with PX4's 8/12 ms alternation the median may be 12 ms while the rate is 100 Hz), and not
+counting the gaps left by samples lost on the link (the rate streamed, not the rate received).
 """
 
 from __future__ import annotations
 
 import math
+import statistics
 from collections import deque
 from typing import Literal
 
@@ -98,11 +100,22 @@ class SampleClock:
 
     @property
     def rate_hz(self) -> float | None:
-        """Mean sample rate over the window (from time_boot_ms), or None before two samples."""
+        """The rate the vehicle streams at (from time_boot_ms over the window), or None before two samples.
+
+        The mean gap, leaving out gaps of 1.5 median gaps or more: those are samples lost on the link, and
+        counting them would report the rate *received* (81 Hz for a 100 Hz stream through 20 % loss) and
+        carry the design to a period the vehicle does not sample at. PX4's 8/12 ms alternation keeps both
+        halves (median 10 ms): 100 Hz.
+        """
         t = self._times_ms
         if len(t) < 2 or t[-1] <= t[0]:
             return None
-        return 1000.0 * (len(t) - 1) / (t[-1] - t[0])
+        gaps = [b - a for a, b in zip(t, list(t)[1:], strict=False) if b > a]
+        if not gaps:
+            return None
+        cut = 1.5 * statistics.median(gaps)
+        kept = [g for g in gaps if g < cut] or gaps
+        return 1000.0 * len(kept) / sum(kept)
 
     @property
     def window_s(self) -> float:

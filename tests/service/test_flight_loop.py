@@ -187,3 +187,21 @@ def test_sample_clock_rate_is_the_stream_mean_not_the_median_gap() -> None:
         clock.classify(t)
         t += 8 if k % 2 else 12
     assert clock.rate_hz == pytest.approx(100.0, rel=1e-3)
+
+
+@settings(max_examples=100, deadline=None)
+@given(loss=st.floats(0.0, 0.35), seed=st.integers(0, 2**16), px4=st.booleans())
+def test_sample_clock_rate_is_the_streamed_rate_through_a_lossy_link(loss: float, seed: int, px4: bool) -> None:
+    """A 100 Hz stream (even, or PX4's 8/12 ms) with up to 35 % of its samples lost: the rate streamed, within
+    2 % — not the rate received, which the design would otherwise be carried to."""
+    import random
+
+    rng = random.Random(seed)
+    clock = SampleClock(0.01)
+    t = 0
+    for k in range(1024):
+        if rng.random() >= loss or k == 0:
+            clock.classify(t)
+        t += (8 if k % 2 else 12) if px4 else 10
+    rate = clock.rate_hz
+    assert rate is not None and rate == pytest.approx(100.0, rel=0.02)
