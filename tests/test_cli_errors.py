@@ -93,3 +93,19 @@ def test_a_refused_parameter_is_its_own_exit_code() -> None:
     # SIM_U_MAX tops out at 1e6: the bundled plant answers with the unchanged value
     out = offboard("loopback", "--no-plots", "--saturation", "2e6", "--duration", "0.1", "--variants", "ndo")
     assert_clean_error(out, 5, "SIM_U_MAX")
+
+
+def test_bad_signing_keys_and_allowlists_are_one_line_each(tmp_path: Path) -> None:
+    empty = tmp_path / "empty.key"
+    empty.write_text("\n")
+    for args, needle in (
+        (["--signing-key", str(tmp_path / "missing.key")], "signing key file"),
+        (["--signing-key", str(empty)], "empty"),
+        (["--signing-require-all"], "needs --signing-key"),
+        (["--allow-sysid", "1,300"], "1..255"),
+        (["--allow-sysid", "a"], "comma-separated"),
+    ):
+        assert_clean_error(offboard("run", "--wait", "1", *args), UsageError.exit_code, needle)
+        bridge = subprocess.run([sys.executable, "-m", "sim_bridge.cli", *args], capture_output=True, text=True,
+                                timeout=60, check=False)
+        assert bridge.returncode == 2 and needle in bridge.stderr and "Traceback" not in bridge.stderr
