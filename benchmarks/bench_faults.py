@@ -6,7 +6,7 @@
   schedule as 10 N, 20 s) against `sim-bridge --lockstep`, through :class:`FaultProxy`. Figures from its
   report: peak and RMS roll error on [8, 20] s, samples re-sent.
 * **realtime**: `offboard run --engage --arm --configure --rate 100 --tlog` (the shipped rates design at
-  100 Hz) flies a real-time sim-bridge with the paper's disturbance (SIM_DIST_TYPE 2, from arming) for 21 s
+  100 Hz) flies a real-time sim-bridge with the paper's disturbance (SIM_DIST_TYPE 2, from arming) for 20 s
   through the same proxy; peak and RMS roll (reference 0) on [8, 20] s after control began, from the
   vehicle's ATTITUDE in the flight record, on the vehicle's clock (what arrived; a delayed sample counts at
   the time it was measured); whether the service handed back (deadman) or the vehicle left OFFBOARD on
@@ -25,6 +25,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -78,7 +79,9 @@ def lockstep(faults: Faults, seed: int) -> dict[str, Any]:
     return row
 
 
-def realtime(faults: Faults, seed: int, seconds: float = 21.0) -> dict[str, Any]:
+def realtime(faults: Faults, seed: int, seconds: float = 20.2) -> dict[str, Any]:
+    """Fly ``seconds`` after control began: the paper's window and no more — the plant's schedule goes on
+    with eq. (30) after 20 s, which passes the 24 N a channel has at 22.5 s (nothing can reject that)."""
     proxy = FaultProxy(faults, seed=seed)
     proxy.start()
     gcs_port = free_port()
@@ -100,9 +103,18 @@ def realtime(faults: Faults, seed: int, seconds: float = 21.0) -> dict[str, Any]
                                 "--engage", "--arm", "--configure", "--rate", "100", "--no-persist",
                                 "--tlog", str(tlog), "--telemetry-hz", "100", "--log-level", "WARNING"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        time.sleep(seconds + 3.0)  # handshake and arming take ~2-3 s
+        lines: list[str] = []
+        reader = threading.Thread(target=lambda: lines.extend(iter(svc.stdout.readline, "")),  # type: ignore[union-attr]
+                                  daemon=True)
+        reader.start()
+        deadline = time.monotonic() + 60.0  # the handshake is slower through a lossy link: wait for control
+        while not any("in control" in ln for ln in lines) and svc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(seconds)  # then fly the whole window
         svc.send_signal(signal.SIGINT)
-        text, _ = svc.communicate(timeout=20)
+        svc.wait(timeout=20)
+        reader.join(timeout=5)
+        text = "".join(lines)
     finally:
         if svc is not None:
             _stop(svc)
