@@ -7,6 +7,7 @@ connection machinery.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import struct
 from typing import Any
@@ -79,6 +80,22 @@ def _one_v2_frame(data: bytes) -> bool:
     return len(data) == 12 + data[1] + (_SIGNATURE_LEN if signed else 0)
 
 
+class _VerifyFirst(mavlink.MAVLink):  # type: ignore[misc]  # (pymavlink is untyped here)
+    """pymavlink's MAVLink with the signature checked *before* the replay state is touched.
+
+    pymavlink's ``check_signature`` records a stream's timestamp before it compares the signature, so one
+    forged frame (any signature) carrying a legitimate sender's (link id, system, component) and a far-future
+    timestamp would make every later genuine frame of that sender "old" — refused — and a flood of forged
+    stream ids would grow its table without bound. Verified first, only a key holder moves either.
+    """
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        key = self.signing.secret_key
+        if key is None or hashlib.sha256(bytes(key) + bytes(msgbuf[:-6])).digest()[:6] != bytes(msgbuf[-6:]):
+            return False
+        return bool(super().check_signature(msgbuf, srcSystem, srcComponent))
+
+
 class Parser:
     """Bytes → messages for one byte stream (one UDP peer or one TCP connection).
 
@@ -103,7 +120,7 @@ class Parser:
         self.received = 0
 
     def _new(self) -> Any:
-        mav = mavlink.MAVLink(None)
+        mav = mavlink.MAVLink(None) if self._signing is None else _VerifyFirst(None)
         mav.robust_parsing = True
         if self._signing is not None:
             mav.signing = self._signing

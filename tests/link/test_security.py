@@ -272,3 +272,28 @@ async def test_a_system_heard_on_one_address_is_not_taken_from_another(monkeypat
         autopilot.close()
         spoofer.close()
         await link.close()
+
+
+async def test_a_forged_frame_cannot_lock_out_the_genuine_sender() -> None:
+    """A frame with the ground station's stream ids, a far-future timestamp and a wrong signature is refused
+    without moving the replay state (pymavlink alone would record its timestamp first, and then refuse every
+    genuine frame of that sender as old)."""
+    got: list[tuple[int, str]] = []
+    link, port = await _link(LinkSecurity(key=KEY), got)
+    genuine = Client(port, 255, KEY)
+    forger = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+    forger.signing.secret_key, forger.signing.sign_outgoing = OTHER_KEY, True
+    forger.signing.link_id = genuine.c.mav.signing.link_id  # the genuine sender's stream
+    forger.signing.timestamp = 2**48 - 10  # the end of the signing clock
+    forged = forger.param_set_encode(1, 191, b"NDO_L", 0.9, M.MAV_PARAM_TYPE_REAL32).pack(forger)
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.sendto(forged, ("127.0.0.1", port))
+        await asyncio.sleep(0.1)
+        genuine.send_all()
+        await _settle(got, 3)
+        assert sorted(t for _, t in got) == ["COMMAND_LONG", "HEARTBEAT", "PARAM_SET"] and link.signing_refused == 1
+    finally:
+        s.close()
+        genuine.close()
+        await link.close()
