@@ -77,14 +77,8 @@ class FaultProxy(threading.Thread):
         self._vehicle_addr: tuple[str, int] | None = None
         self._cut_until = 0.0
         self._halt = threading.Event()
-        self._lock = threading.Lock()
 
     # -- control -------------------------------------------------------------------------------
-    def set_faults(self, down: Faults, up: Faults | None = None) -> None:
-        with self._lock:
-            self.down.faults = down
-            self.up.faults = up if up is not None else down
-
     def cut(self, seconds: float) -> None:
         """Drop everything both ways for ``seconds`` from now."""
         self._cut_until = time.monotonic() + seconds
@@ -105,8 +99,7 @@ class FaultProxy(threading.Thread):
         if now < self._cut_until:
             d.counts.cut += 1
             return
-        with self._lock:
-            f = d.faults
+        f = d.faults
         rng = self._rng
         if f.loss and rng.random() < f.loss:
             d.counts.dropped += 1

@@ -79,7 +79,9 @@ def test_a_cut_link_trips_both_failsafes_and_the_pilot_can_hand_back_after(
     s.wait_for(r"handing back: ATTITUDE stream stale", 3)  # our deadman (0.5 s)
     hb = v.wait_mode("LOITER", 6)  # and the vehicle's own: COM_OF_LOSS_T after the last setpoint
     assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
-    time.sleep(max(0.0, p._cut_until - time.monotonic()) + 1.0)  # the link is back
+    while p.is_cut:
+        time.sleep(0.05)
+    time.sleep(1.0)  # the link is back
     assert s.proc.poll() is None
     for _ in range(10):  # the pilot gives it back: accepted once the standby setpoints flow again
         if v.command(M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == M.MAV_RESULT_ACCEPTED:
