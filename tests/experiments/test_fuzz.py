@@ -1,9 +1,10 @@
-"""Fuzz both endpoints in flight: `offboard run` flies sim-bridge at 100 Hz while 100 000 hostile datagrams
+"""Fuzz both endpoints: `offboard run` flies sim-bridge at 100 Hz while 100 000 hostile datagrams
 (offboard.experiments.fuzz: random bytes, broken frames, well-formed frames of every message id with random
 payloads, a PARAM_SET storm of invalid values, spoofed ATTITUDE / SET_ATTITUDE_TARGET) go to the service's
-port and 100 000 to the vehicle's. Counted, not timed: neither crashes, every setpoint that left the service
-is finite and inside its limits, no parameter of either changed, and every ATTITUDE the vehicle sent the
-service was answered."""
+port; then 100 000 go to a sim-bridge on its own (random well-formed frames may legitimately command a
+vehicle, so not during a flight). Counted, not timed: neither crashes, every setpoint that left the service
+is finite and inside its limits, no parameter of either changed, every ATTITUDE the vehicle sent the
+service was answered, and the vehicle kept real time."""
 
 from __future__ import annotations
 
