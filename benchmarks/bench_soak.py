@@ -24,7 +24,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from offboard.experiments.loop_bench import TimingRelay, _proc, free_port
+from offboard.experiments.loop_bench import TimingRelay, free_port, process_usage
 from offboard.link.params import encode_param_value
 
 PY = sys.executable
@@ -119,7 +119,7 @@ def main() -> int:
                 if m is not None:
                     rolls.append(math.degrees(m.roll))
             lat = relay.latency_s[lat0:]
-            _, rss = _proc(svc.pid)
+            _, rss = process_usage(svc.pid)
             att, ans = relay.attitudes - att0, relay.answered - ans0
             windows.append({
                 "t_min": round((time.monotonic() - t_end) / 60.0 + args.minutes, 2),

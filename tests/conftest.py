@@ -19,6 +19,8 @@ from typing import Any
 
 import pytest
 
+from offboard.experiments.fault_proxy import FaultProxy, Faults
+
 os.environ.setdefault("MAVLINK20", "1")
 
 
@@ -161,3 +163,17 @@ def start_bridge(tmp_path: Path) -> Iterator[Callable[..., Bridge]]:
             b.stop()
 
 
+@pytest.fixture
+def proxy() -> Iterator[Callable[..., FaultProxy]]:
+    """Fault-injection proxies (offboard.experiments.fault_proxy), started, and closed after the test."""
+    made: list[FaultProxy] = []
+
+    def make(down: Faults, up: Faults | None = None, seed: int = 3) -> FaultProxy:
+        p = FaultProxy(down, up, seed=seed)
+        p.start()
+        made.append(p)
+        return p
+
+    yield make
+    for p in made:
+        p.close()

@@ -22,6 +22,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 
+from offboard.experiments.loop_bench import free_port
+
 __all__ = ["FaultProxy", "Faults"]
 
 
@@ -66,9 +68,7 @@ class FaultProxy(threading.Thread):
         self.service_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.service_side.bind(("127.0.0.1", 0))
         self.vehicle_port = int(self.vehicle_side.getsockname()[1])
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.bind(("127.0.0.1", 0))
-            self.service_port = int(s.getsockname()[1])
+        self.service_port = free_port()
         self.down = _Direction(down)
         self.up = _Direction(up if up is not None else down)
         self._rng = random.Random(seed)

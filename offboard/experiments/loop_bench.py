@@ -33,7 +33,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["PEERS", "TimingRelay", "bench_loop", "free_port"]
+__all__ = ["PEERS", "TimingRelay", "bench_loop", "free_port", "process_usage"]
 
 PEERS = ("ours", "pymavlink", "floor", "mavsdk")
 _ATTITUDE = b"\x1e\x00\x00"
@@ -137,7 +137,7 @@ class TimingRelay(threading.Thread):
                             self.answered += 1
 
 
-def _proc(pid: int) -> tuple[float, float]:
+def process_usage(pid: int) -> tuple[float, float]:
     """(CPU seconds used, resident MB) of a process, from /proc."""
     try:
         with open(f"/proc/{pid}/stat", encoding="ascii") as f:
@@ -239,14 +239,14 @@ def bench_loop(rate_hz: float, seconds: float, peer: str = "ours", warmup_s: flo
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         time.sleep(warmup_s)
-        cpu0 = {n: _proc(p.pid) for n, p in (("peer", peer_proc), ("bridge", bridge))}
+        cpu0 = {n: process_usage(p.pid) for n, p in (("peer", peer_proc), ("bridge", bridge))}
         t0 = time.monotonic()
         relay.measuring = True
         time.sleep(seconds)
         relay.measuring = False
         wall = time.monotonic() - t0
         time.sleep(0.05)
-        cpu1 = {n: _proc(p.pid) for n, p in (("peer", peer_proc), ("bridge", bridge))}
+        cpu1 = {n: process_usage(p.pid) for n, p in (("peer", peer_proc), ("bridge", bridge))}
     finally:
         relay.close()
         for p in (peer_proc, bridge):

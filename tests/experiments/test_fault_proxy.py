@@ -6,29 +6,9 @@ from __future__ import annotations
 import socket
 import threading
 import time
-from collections.abc import Callable, Iterator
-
-import pytest
-from pymavlink import mavutil
+from collections.abc import Callable
 
 from offboard.experiments.fault_proxy import FaultProxy, Faults
-
-M = mavutil.mavlink
-
-
-@pytest.fixture
-def proxy() -> Iterator[Callable[..., FaultProxy]]:
-    made: list[FaultProxy] = []
-
-    def make(down: Faults, up: Faults | None = None, seed: int = 3) -> FaultProxy:
-        p = FaultProxy(down, up, seed=seed)
-        p.start()
-        made.append(p)
-        return p
-
-    yield make
-    for p in made:
-        p.close()
 
 
 def test_the_proxy_drops_delays_duplicates_and_corrupts_at_the_rates_set(proxy: Callable[..., FaultProxy]) -> None:

@@ -18,16 +18,11 @@ from offboard.link import transport
 from offboard.link.mavlink import Codec, MAVLinkMessage, mavlink
 from offboard.link.security import LinkSecurity, key_from_text, load_key, parse_sysids, signing_timestamp
 from offboard.link.transport import Link, parse_url
+from tests.conftest import free_port
 
 M = mavlink
 KEY = key_from_text("offboard-test-passphrase")
 OTHER_KEY = key_from_text("someone else")
-
-
-def _free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 def test_key_files_are_mavproxys_passphrases_or_hex(tmp_path: Path) -> None:
@@ -83,7 +78,7 @@ def clients() -> Iterator[list[Client]]:
 
 
 async def _link(security: LinkSecurity, got: list[tuple[int, str]]) -> tuple[Link, int]:
-    port = _free_port()
+    port = free_port()
     link = Link(parse_url(f"udpin:127.0.0.1:{port}"), Codec(1, 191),
                 lambda lk, m: got.append((m.get_srcSystem(), m.get_type())), security=security)
     await link.open()

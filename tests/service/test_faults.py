@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import pytest
 from pymavlink import mavutil
 
 from offboard.experiments.fault_proxy import FaultProxy, Faults
@@ -20,21 +19,6 @@ from offboard.link.params import encode_param_value
 from tests.service.conftest import Service, Vehicle
 
 M = mavutil.mavlink
-
-
-@pytest.fixture
-def proxy() -> Iterator[Callable[..., FaultProxy]]:
-    made: list[FaultProxy] = []
-
-    def make(down: Faults, up: Faults | None = None, seed: int = 3) -> FaultProxy:
-        p = FaultProxy(down, up, seed=seed)
-        p.start()
-        made.append(p)
-        return p
-
-    yield make
-    for p in made:
-        p.close()
 
 
 def _paper_disturbance(v: Vehicle) -> None:
