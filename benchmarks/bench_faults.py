@@ -137,19 +137,42 @@ def realtime(faults: Faults, seed: int, seconds: float = 20.2) -> dict[str, Any]
     return row
 
 
+MODES = ("lockstep", "realtime")
+
+
+def _floats(text: str) -> list[float]:
+    """``0,1,5,20`` → [0.0, 1.0, 5.0, 20.0]."""
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        values = []
+    if not values or any(not math.isfinite(v) or v < 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers >= 0, got {text!r}")
+    return values
+
+
+def _modes(text: str) -> list[str]:
+    modes = text.split(",")
+    if not set(modes) <= set(MODES):
+        raise argparse.ArgumentTypeError(f"modes are {', '.join(MODES)}, got {text!r}")
+    return modes
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--modes", default="lockstep,realtime")
-    ap.add_argument("--loss", default="0,1,5,20", help="percent")
-    ap.add_argument("--delay-ms", default="0,5,20")
+    ap.add_argument("--modes", type=_modes, default="lockstep,realtime")
+    ap.add_argument("--loss", type=_floats, default="0,1,5,20", help="percent, comma-separated")
+    ap.add_argument("--delay-ms", type=_floats, default="0,5,20", help="comma-separated")
     ap.add_argument("--jitter-ms", type=float, default=0.0)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     rows = []
-    for mode in args.modes.split(","):
-        for loss in (float(x) for x in args.loss.split(",")):
-            for delay in (float(x) for x in args.delay_ms.split(",")):
+    if any(loss > 100 for loss in args.loss):
+        ap.error("--loss is a percentage, 0..100")
+    for mode in args.modes:
+        for loss in args.loss:
+            for delay in args.delay_ms:
                 f = Faults(loss=loss / 100.0, delay_s=delay / 1000.0, jitter_s=args.jitter_ms / 1000.0)
                 row = {"mode": mode, "loss_pct": loss, "delay_ms": delay,
                        **(lockstep(f, args.seed) if mode == "lockstep" else realtime(f, args.seed))}
