@@ -12,13 +12,24 @@ import logging
 import struct
 from typing import Any
 
+from fastcrc.crc16 import mcrf4xx  # MAVLink's CRC (X.25 / MCRF4XX) in C: what pymavlink itself uses
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-__all__ = ["Codec", "MAVLinkMessage", "Parser", "mavlink"]
+__all__ = ["AttitudeFields", "Codec", "MAVLinkMessage", "Parser", "attitude_fields", "attitude_message", "mavlink"]
 
 log = logging.getLogger(__name__)
 
 MAVLinkMessage = Any  # pymavlink's MAVLink_message subclasses (untyped)
+
+
+AttitudeFields = tuple[int, float, float, float, float, float, float]
+"""ATTITUDE (#30) as its fields: time_boot_ms, roll, pitch, yaw (rad), rollspeed, pitchspeed, yawspeed (rad/s)."""
+
+_SET_ATTITUDE_TARGET = mavlink.MAVLink_set_attitude_target_message
+_SAT_PAYLOAD = struct.Struct("<I4fffffBBB")  # wire order: time_boot_ms, q, body rates, thrust, target, type_mask
+_SAT_ID = mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET
+_SAT_CRC_EXTRA = bytes([_SET_ATTITUDE_TARGET.crc_extra])
+_V2_HEADER = struct.Struct("<BBBBBBBHB")
 
 
 class Codec:
@@ -41,6 +52,36 @@ class Codec:
         self.mav.seq = (self.mav.seq + 1) % 256
         return buf
 
+    def attitude_target(
+        self,
+        time_boot_ms: int,
+        target: tuple[int, int],
+        type_mask: int,
+        q: tuple[float, float, float, float],
+        rates: tuple[float, float, float],
+        thrust: float,
+    ) -> bytes:
+        """SET_ATTITUDE_TARGET (#82) as a frame: the flight loop's every answer.
+
+        Unsigned, it is packed here in one struct call and one CRC (no message object): the same bytes as
+        pymavlink's ``pack`` — MAVLink 2's trailing zeros trimmed, this link's sequence — held to it byte for
+        byte in the tests; a signing link goes through pymavlink, which signs.
+        """
+        mav = self.mav
+        if mav.signing.sign_outgoing:
+            msg = _SET_ATTITUDE_TARGET(time_boot_ms, target[0], target[1], type_mask, list(q), *rates, thrust)
+            return self.encode(msg)
+        payload = _SAT_PAYLOAD.pack(time_boot_ms, q[0], q[1], q[2], q[3], rates[0], rates[1], rates[2], thrust,
+                                    target[0], target[1], type_mask)
+        n = len(payload)
+        while n > 1 and payload[n - 1] == 0:
+            n -= 1
+        seq = mav.seq
+        frame = _V2_HEADER.pack(0xFD, n, 0, 0, seq, mav.srcSystem, mav.srcComponent, _SAT_ID, 0) + payload[:n]
+        crc = mcrf4xx(frame[1:] + _SAT_CRC_EXTRA)
+        mav.seq = (seq + 1) & 0xFF
+        return frame + bytes((crc & 0xFF, crc >> 8))
+
 
 _STX = (mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2)
 _SIGNATURE_LEN = 13
@@ -52,14 +93,26 @@ _ATTITUDE_STRUCT = struct.Struct("<I6f")  # time_boot_ms, roll, pitch, yaw, roll
 _ATTITUDE_CRC_EXTRA = bytes([_ATTITUDE.crc_extra])
 
 
-def _decode_attitude(data: bytes) -> MAVLinkMessage | None:
+def attitude_fields(frame: bytes) -> AttitudeFields | None:
+    """One whole unsigned MAVLink 2 ATTITUDE frame → its fields, without a message object; None when its CRC
+    fails. The flight loop's every sample starts here (the link's fast lane hands it the frame)."""
+    mlen = frame[1]
+    end = 10 + mlen
+    if mcrf4xx(frame[1:end] + _ATTITUDE_CRC_EXTRA) != frame[end] | (frame[end + 1] << 8):
+        return None
+    if mlen >= _ATTITUDE_STRUCT.size:
+        return _ATTITUDE_STRUCT.unpack_from(frame, 10)
+    return _ATTITUDE_STRUCT.unpack(frame[10:end] + bytes(_ATTITUDE_STRUCT.size - mlen))
+
+
+def attitude_message(data: bytes) -> MAVLinkMessage | None:
     """One unsigned MAVLink 2 ATTITUDE frame — the message every sample of the flight loop starts from —
     decoded without pymavlink's generic ``decode``: the same message object (fields, header, CRC, buffer),
     the same CRC check (None when it fails); a third of the time. Checked against ``decode`` in the tests."""
     mlen = data[1]
     end = 10 + mlen
     crc = data[end] | (data[end + 1] << 8)
-    if mavlink.x25crc(data[1:end] + _ATTITUDE_CRC_EXTRA).crc != crc:
+    if mcrf4xx(data[1:end] + _ATTITUDE_CRC_EXTRA) != crc:
         return None
     payload = data[10:end] if mlen >= _ATTITUDE_STRUCT.size else data[10:end] + bytes(_ATTITUDE_STRUCT.size - mlen)
     m = _ATTITUDE(*_ATTITUDE_STRUCT.unpack_from(payload))
@@ -141,7 +194,7 @@ class Parser:
         out: list[MAVLinkMessage] = []
         if datagram and not self.pending and _one_v2_frame(data):
             if data[7:10] == _ATTITUDE_ID and data[2] == 0 and self._signing is None:
-                att = _decode_attitude(data)
+                att = attitude_message(data)
                 if att is None:
                     self.errors += 1
                     return out

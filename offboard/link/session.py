@@ -30,7 +30,7 @@ from typing import Any
 from pymavlink import mavutil
 
 from offboard.errors import CommandRejectedError, LinkTimeoutError, ParamRefusedError
-from offboard.link.mavlink import Codec, MAVLinkMessage, mavlink
+from offboard.link.mavlink import AttitudeFields, Codec, MAVLinkMessage, attitude_fields, attitude_message, mavlink
 from offboard.link.params import Flavour, decode_param_value, encode_param_value, param_id_str
 from offboard.link.security import LinkSecurity
 from offboard.link.transport import Link, parse_url
@@ -41,6 +41,8 @@ log = logging.getLogger(__name__)
 
 MAV_COMP_ID_ONBOARD_COMPUTER = 191
 Listener = Callable[[MAVLinkMessage], None]
+AttitudeListener = Callable[[AttitudeFields], None]
+ATTITUDE_ID = mavlink.MAVLINK_MSG_ID_ATTITUDE
 _NOT_VEHICLES = (
     mavlink.MAV_TYPE_GCS,
     mavlink.MAV_TYPE_ONBOARD_CONTROLLER,
@@ -94,6 +96,8 @@ class AutopilotSession:
         self._param_types: dict[str, int] = {}
         self._listeners: dict[str, list[Listener]] = {}
         self._any_listeners: dict[str, list[Listener]] = {}
+        self._attitude_listeners: list[AttitudeListener] = []
+        self._close_lane: Callable[[], None] | None = None
         self._hb_task: asyncio.Task[None] | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
@@ -176,6 +180,35 @@ class AutopilotSession:
         self._listeners.setdefault(mtype, []).append(fn)
         return lambda: self._listeners.get(mtype, []).remove(fn)
 
+    def subscribe_attitude(self, fn: AttitudeListener) -> Callable[[], None]:
+        """Call ``fn(fields)`` for every ATTITUDE of the target, as its fields (:data:`AttitudeFields`): the flight
+        loop's per-sample entry. Once the first one has come through the generic path, the link's fast lane
+        (:meth:`Link.add_lane`) brings the rest — no message object, no dispatch. Returns the unsubscriber."""
+        self._attitude_listeners.append(fn)
+
+        def unsubscribe() -> None:
+            self._attitude_listeners.remove(fn)
+            if not self._attitude_listeners and self._close_lane is not None:
+                self._close_lane()
+                self._close_lane = None
+
+        return unsubscribe
+
+    def _attitude_frame(self, frame: bytes) -> bool:
+        """The fast lane's handler: one ATTITUDE frame of the target (ids and address checked by the link)."""
+        if self._listeners.get("ATTITUDE") or self._any_listeners.get("ATTITUDE"):
+            msg = attitude_message(frame)
+            if msg is None:
+                return False
+            self._on_message(self.link, msg)  # somebody wants the message object: the generic dispatch, all of it
+            return True
+        fields = attitude_fields(frame)
+        if fields is None:
+            return False
+        for fn in self._attitude_listeners:
+            fn(fields)
+        return True
+
     def send(self, msg: MAVLinkMessage) -> None:
         """To every peer of the link (heartbeats, telemetry, parameter values)."""
         self.link.send(msg)
@@ -183,6 +216,19 @@ class AutopilotSession:
     def send_to_autopilot(self, msg: MAVLinkMessage) -> None:
         """To the autopilot only (setpoints, commands, parameter requests): the peer it was heard from."""
         self.link.send(msg, to=self.target)
+
+    def send_attitude_target(
+        self,
+        time_boot_ms: int,
+        type_mask: int,
+        q: tuple[float, float, float, float],
+        rates: tuple[float, float, float],
+        thrust: float,
+    ) -> None:
+        """SET_ATTITUDE_TARGET to the autopilot only, packed straight to bytes by the link's codec (the flight
+        loop's every answer: no message object)."""
+        target = self.target
+        self.link.send_bytes(self.link.codec.attitude_target(time_boot_ms, target, type_mask, q, rates, thrust), target)
 
     # -- commands ----------------------------------------------------------------------------
     async def command(self, command: int, *params: float, timeout: float = 1.0, retries: int | None = None) -> int:
@@ -291,5 +337,12 @@ class AutopilotSession:
             for fut in self._params.pop(name, []):
                 if not fut.done():
                     fut.set_result(msg)
+        elif mtype == "ATTITUDE" and self._attitude_listeners:
+            fields: AttitudeFields = (int(msg.time_boot_ms), float(msg.roll), float(msg.pitch), float(msg.yaw),
+                                      float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))
+            for afn in self._attitude_listeners:
+                afn(fields)
+            if self._close_lane is None:  # the target's route is bound now: its next ATTITUDEs take the lane
+                self._close_lane = self.link.add_lane(self.target, ATTITUDE_ID, self._attitude_frame)
         for fn in self._listeners.get(mtype, ()):
             fn(msg)

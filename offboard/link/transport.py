@@ -21,6 +21,15 @@ setpoints and feed the controller. Peers a UDP link learned from their traffic e
 ``PEER_EXPIRY_S`` of silence (a ``udpout`` target never does), which frees their bindings.
 
 Who may talk to it: :class:`~offboard.link.security.LinkSecurity` (signing, a sysid allowlist).
+
+The fast lane (:meth:`Link.add_lane`): the flight loop's one hot message — ATTITUDE from the autopilot,
+up to 1000 a second — skips the generic path (parser, message object, dispatch) once the route is
+known: a whole, unsigned MAVLink 2 datagram with the autopilot's ids and that message id, from the
+address the autopilot is bound to, goes straight from the socket callback to one handler as bytes.
+Everything the generic path guarantees still holds for it: the same address binding (the same ids
+from elsewhere take the generic path and are refused there), the CRC (the handler checks it;
+failures are counted as malformed), the flight record, and the peer's liveness. Anything else —
+the first frames, signed ones, TCP and serial — takes the generic path as before.
 """
 
 from __future__ import annotations
@@ -104,6 +113,21 @@ def parse_url(url: str) -> LinkUrl:
 
 
 MessageHandler = Callable[["Link", MAVLinkMessage], None]
+FrameHandler = Callable[[bytes], bool]  # a whole frame → False if it is malformed (its CRC failed)
+
+
+class _Lane:
+    """One fast lane: frames of one message id from one (sysid, compid), from the address it is bound to."""
+
+    __slots__ = ("frames", "handle", "key", "peer", "seen", "src")
+
+    def __init__(self, src: tuple[int, int], msgid: int, handle: FrameHandler) -> None:
+        self.src = src
+        self.key = bytes((src[0], src[1], msgid & 0xFF, (msgid >> 8) & 0xFF, msgid >> 16))  # header bytes 5..9
+        self.handle = handle
+        self.peer: Peer | None = None  # the UDP address src is bound to, once known
+        self.frames = 0  # frames taken, good or bad
+        self.seen = 0  # frames at the last liveness check
 
 
 class Link:
@@ -128,6 +152,8 @@ class Link:
         self._parsers: dict[object, Parser] = {}
         self._routes: dict[tuple[int, int], object] = {}  # (sysid, compid) → the peer it is bound to
         self._retired = [0, 0]  # parse errors and signing refusals of parsers dropped with their peers
+        self._lane: _Lane | None = None
+        self.lane_errors = 0  # frames the fast lane took whose CRC failed
         self.sysid_refused = 0
         self.route_conflicts = 0
         self._next_expiry = 0.0
@@ -146,7 +172,46 @@ class Link:
 
     @property
     def parse_errors(self) -> int:
-        return self._retired[0] + sum(p.errors for p in self._parsers.values())
+        return self._retired[0] + self.lane_errors + sum(p.errors for p in self._parsers.values())
+
+    @property
+    def lane_frames(self) -> int:
+        """Frames the fast lane took (0 without one)."""
+        return self._lane.frames if self._lane is not None else 0
+
+    def add_lane(self, src: tuple[int, int], msgid: int, handle: FrameHandler) -> Callable[[], None]:
+        """Hand every whole unsigned MAVLink 2 datagram of ``msgid`` from ``src`` (sysid, compid), arriving from
+        the UDP address ``src`` is bound to, to ``handle(frame)`` directly (see the module's docstring); one lane
+        per link. Returns the function that removes it. No lane where the link's policy would look at such a
+        frame more closely: every frame must be signed, or the sender is not allowed to send ``msgid``."""
+        if self._lane is not None:
+            raise RuntimeError(f"{self}: a fast lane is already open")
+        sec = self.security
+        if (self._signing is not None and sec.require_all) or not sec.allows_sender(msgid, src[0]):
+            return lambda: None
+        lane = _Lane(src, msgid, handle)
+        peer = self._routes.get(src)
+        if isinstance(peer, tuple) and peer in self._udp_peers:
+            lane.peer = peer
+        self._lane = lane
+
+        def remove() -> None:
+            if self._lane is lane:
+                self._lane = None
+
+        return remove
+
+    def _lane_frame(self, lane: _Lane, data: bytes) -> None:
+        lane.frames += 1
+        try:
+            ok = lane.handle(data)
+        except Exception:  # a handler bug must not kill the link
+            log.exception("%s: fast-lane handler failed", self)
+            return
+        if not ok:
+            self.lane_errors += 1
+        elif self.recorder is not None:
+            self.recorder(data, False)
 
     @property
     def signing_refused(self) -> int:
@@ -258,6 +323,11 @@ class Link:
 
     def _expire_peers(self, now: float) -> None:
         self._next_expiry = now + 1.0
+        lane = self._lane
+        if lane is not None and lane.peer is not None and lane.frames != lane.seen:
+            lane.seen = lane.frames  # the lane's peer spoke since the last check: it lives
+            if self._udp_peers.get(lane.peer) != _FIXED:
+                self._udp_peers[lane.peer] = now
         for peer, seen in list(self._udp_peers.items()):
             if seen != _FIXED and now - seen > PEER_EXPIRY_S:
                 log.info("%s: peer %s:%d silent for %.0f s, no longer sent to", self, *peer, now - seen)
@@ -265,6 +335,8 @@ class Link:
                 self._drop_parser(peer)
                 for route in [r for r, p in self._routes.items() if p == peer]:
                     del self._routes[route]
+                if lane is not None and lane.peer == peer:
+                    lane.peer = None
 
     def send_bytes(self, data: bytes, to: tuple[int, int] | None = None) -> None:
         now = time.monotonic()
@@ -325,6 +397,9 @@ class Link:
                     self.route_conflicts += 1  # the same system from a second address: a spoof, or a loop
                     continue
                 self._routes[src] = peer
+            lane = self._lane
+            if lane is not None and lane.src == src and lane.peer != peer and isinstance(peer, tuple):
+                lane.peer = peer  # bound here: from now on its frames take the lane
             try:
                 self._on_message(self, msg)
             except Exception:  # a handler bug must not kill the link
@@ -373,7 +448,19 @@ class _UdpProtocol(asyncio.DatagramProtocol):
         self._link = link
 
     def datagram_received(self, data: bytes, addr: tuple[str | object, int]) -> None:
-        self._link._udp_datagram(data, (str(addr[0]), int(addr[1])))
+        link = self._link
+        lane = link._lane
+        if (
+            lane is not None
+            and addr == lane.peer
+            and data[5:10] == lane.key
+            and data[0] == 0xFD
+            and data[2] == 0  # unsigned, no incompatible flags
+            and len(data) == 12 + data[1]
+        ):
+            link._lane_frame(lane, data)
+            return
+        link._udp_datagram(data, (str(addr[0]), int(addr[1])))
 
     def error_received(self, exc: Exception) -> None:  # ICMP port unreachable: the peer is not up yet
         log.debug("%s: %s", self._link, exc)

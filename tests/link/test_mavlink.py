@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import math
 
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from offboard.link.mavlink import Codec, Parser, mavlink
+from offboard.link.mavlink import Codec, Parser, attitude_fields, mavlink
 
 
 def _frame(seq_cmd: int = 400) -> bytes:
@@ -130,3 +131,75 @@ def test_the_attitude_fast_path_decodes_exactly_what_pymavlink_decodes(
     for attr in ("get_msgbuf", "get_payload", "get_crc", "get_signed", "get_srcSystem", "get_srcComponent",
                  "get_seq", "get_msgId"):
         assert getattr(m, attr)() == getattr(expected, attr)(), attr
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    fields=st.tuples(st.integers(0, 2**32 - 1), _f32, _f32, _f32, _f32, _f32, _f32),
+    flip=st.none() | st.tuples(st.integers(0, 10**6), st.integers(0, 7)),
+)
+def test_attitude_fields_are_pymavlinks_fields_and_a_flipped_bit_is_refused(
+    fields: tuple[int, float, float, float, float, float, float], flip: tuple[int, int] | None
+) -> None:
+    """The fast lane's decode (no message object): pymavlink's decode of the same frame, field for field, or None
+    where pymavlink's CRC check refuses it."""
+    enc = mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    frame = bytearray(enc.attitude_encode(*fields).pack(enc))
+    if flip is not None:  # where the lane lets a flip through: the marker, length, flags and ids it checks itself
+        places = [3, 4, *range(10, len(frame))]  # compat flags, sequence, payload, CRC
+        frame[places[flip[0] % len(places)]] ^= 1 << flip[1]
+    data = bytes(frame)
+    try:
+        expected = mavlink.MAVLink(None).decode(bytearray(data))
+    except Exception:
+        expected = None
+    got = attitude_fields(data)
+    assert (got is None) == (expected is None)  # the CRC covers every byte flipped here: both refuse, or neither
+    if expected is None:
+        return
+    want = [getattr(expected, n) for n in ("time_boot_ms", "roll", "pitch", "yaw", "rollspeed", "pitchspeed",
+                                           "yawspeed")]
+    assert got is not None
+    assert all(a == b or (math.isnan(a) and math.isnan(b)) for a, b in zip(got, want, strict=True))
+
+
+_rate = st.floats(allow_nan=True, allow_infinity=True, width=32) | st.sampled_from([0.0, -0.0, 1.0])
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    t_ms=st.integers(0, 2**32 - 1),
+    target=st.tuples(st.integers(0, 255), st.integers(0, 255)),
+    mask=st.sampled_from([0, 7, 128, 255]) | st.integers(0, 255),
+    q=st.tuples(_rate, _rate, _rate, _rate),
+    rates=st.tuples(_rate, _rate, _rate),
+    thrust=_rate,
+    seq=st.integers(0, 255),
+)
+def test_packed_setpoints_are_pymavlinks_bytes(
+    t_ms: int, target: tuple[int, int], mask: int, q: tuple[float, float, float, float],
+    rates: tuple[float, float, float], thrust: float, seq: int,
+) -> None:
+    """Codec.attitude_target (the flight loop's every answer, packed without a message object) is byte for byte
+    what pymavlink packs — trailing zeros trimmed, the same sequence numbers — so a real autopilot cannot tell."""
+    ours, ref = Codec(7, 191), Codec(7, 191)
+    ours.mav.seq = ref.mav.seq = seq
+    for _ in range(2):
+        a = ours.attitude_target(t_ms, target, mask, q, rates, thrust)
+        b = ref.encode(mavlink.MAVLink_set_attitude_target_message(t_ms, *target, mask, list(q), *rates, thrust))
+        assert a == b
+    assert ours.mav.seq == ref.mav.seq == (seq + 2) % 256
+
+
+def test_a_signing_codec_signs_its_packed_setpoints() -> None:
+    key = bytes(range(32))
+    codec = Codec(7, 191)
+    codec.mav.signing.secret_key = key
+    codec.mav.signing.sign_outgoing = True
+    codec.mav.signing.link_id = 1
+    frame = codec.attitude_target(1234, (1, 1), 128, (1.0, 0.0, 0.0, 0.0), (0.1, 0.2, 0.3), 0.5)
+    assert frame[2] & mavlink.MAVLINK_IFLAG_SIGNED
+    rx = mavlink.MAVLink(None)
+    rx.signing.secret_key = key
+    m = rx.decode(bytearray(frame))
+    assert m.get_signed() and m.get_type() == "SET_ATTITUDE_TARGET" and m.body_roll_rate == pytest.approx(0.1)

@@ -50,3 +50,30 @@ async def test_timeouts_are_errors_not_hangs(start_bridge: Callable[..., Bridge]
         assert 0.5 < asyncio.get_running_loop().time() - t0 < 2.0
         with pytest.raises(LinkTimeoutError, match="PARAM_VALUE"):
             await s.get_param("SIM_MASS", timeout=0.2)
+
+
+async def test_attitude_fields_take_the_fast_lane_and_message_listeners_still_see_every_attitude(
+    start_bridge: Callable[..., Bridge],
+) -> None:
+    b = start_bridge()
+    async with AutopilotSession(f"udpin:127.0.0.1:{b.port}") as s:
+        await s.wait_heartbeat(15.0)
+        await s.command_ok(M.MAV_CMD_SET_MESSAGE_INTERVAL, M.MAVLINK_MSG_ID_ATTITUDE, 1e6 / 200)
+        fields: list[tuple] = []
+        unsubscribe = s.subscribe_attitude(fields.append)
+        await asyncio.sleep(1.0)
+        taken = s.link.lane_frames
+        assert taken > 100 and len(fields) > taken  # the first came the generic way, the rest by the lane
+        t = [f[0] for f in fields]
+        assert t == sorted(t) and len(set(t)) == len(t)
+        msgs: list = []
+        s.subscribe("ATTITUDE", msgs.append)  # a message-object listener: the lane dispatches in full for it
+        n0, l0 = len(fields), s.link.lane_frames
+        await asyncio.sleep(0.5)
+        assert len(msgs) > 50 and s.link.lane_frames - l0 == len(msgs) == len(fields) - n0
+        assert [m.time_boot_ms for m in msgs] == [f[0] for f in fields[n0:]]
+        assert [(m.roll, m.yawspeed) for m in msgs] == [(f[1], f[6]) for f in fields[n0:]]
+        unsubscribe()  # the last field listener gone: the lane closes, the message listener keeps everything
+        n1, f1 = len(msgs), len(fields)
+        await asyncio.sleep(0.3)
+        assert s.link.lane_frames == 0 and len(msgs) > n1 + 30 and len(fields) == f1

@@ -5,10 +5,12 @@ from __future__ import annotations
 import asyncio
 import os
 import socket
+from collections.abc import Callable
 
 import pytest
 
-from offboard.link.mavlink import Codec, MAVLinkMessage, Parser, mavlink
+from offboard.link import transport
+from offboard.link.mavlink import Codec, MAVLinkMessage, Parser, attitude_fields, mavlink
 from offboard.link.transport import Link, parse_url
 
 
@@ -121,3 +123,81 @@ async def test_a_serial_link_speaks_mavlink_over_a_pty() -> None:
         await link.close()
         os.close(master)
         os.close(slave)
+
+
+def _attitude_frame(t_ms: int, sysid: int = 1, compid: int = 1, signed_key: bytes | None = None) -> bytes:
+    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+    if signed_key is not None:
+        mav.signing.secret_key = signed_key
+        mav.signing.sign_outgoing = True
+    return bytes(mav.attitude_encode(t_ms, 0.1, -0.2, 0.3, 0.01, 0.02, 0.03).pack(mav))
+
+
+async def test_the_fast_lane_keeps_every_rule_of_the_generic_path(monkeypatch: pytest.MonkeyPatch) -> None:
+    """ATTITUDE from the bound autopilot skips the parser; the CRC, the address binding, signing, the flight
+    record and the peer's liveness still hold for it (real UDP on loopback)."""
+
+    monkeypatch.setattr(transport, "PEER_EXPIRY_S", 0.4)
+    port = _free_port(socket.SOCK_DGRAM)
+    generic: list[int] = []
+    lane: list[int] = []
+    recorded: list[bytes] = []
+    link = Link(parse_url(f"udpin:127.0.0.1:{port}"), Codec(1, 191),
+                lambda lk, m: generic.append(int(m.time_boot_ms)) if m.get_type() == "ATTITUDE" else None)
+    link.recorder = lambda frame, sent: None if sent else recorded.append(frame)
+
+    def on_frame(frame: bytes) -> bool:
+        f = attitude_fields(frame)
+        if f is not None:
+            lane.append(f[0])
+        return f is not None
+
+    await link.open()
+    loop = asyncio.get_running_loop()
+    ap, spoof = (socket.socket(socket.AF_INET, socket.SOCK_DGRAM) for _ in range(2))
+    for s in (ap, spoof):
+        s.bind(("127.0.0.1", 0))
+        s.setblocking(False)
+
+    async def settle(cond: Callable[[], bool]) -> None:
+        for _ in range(200):
+            if cond():
+                return
+            await asyncio.sleep(0.005)
+        raise AssertionError("timed out")
+
+    try:
+        ap.sendto(_attitude_frame(1), ("127.0.0.1", port))
+        await settle(lambda: generic == [1])
+        link.add_lane((1, 1), 30, on_frame)  # the route is bound: the lane takes the next ones
+        for t in (2, 3, 4):
+            ap.sendto(_attitude_frame(t), ("127.0.0.1", port))
+        await settle(lambda: lane == [2, 3, 4])
+        bad = bytearray(_attitude_frame(5))
+        bad[12] ^= 0x10  # one bit of the payload: the CRC fails
+        ap.sendto(bytes(bad), ("127.0.0.1", port))
+        spoof.sendto(_attitude_frame(6), ("127.0.0.1", port))  # the autopilot's ids from a second address
+        ap.sendto(_attitude_frame(7, signed_key=bytes(32)), ("127.0.0.1", port))  # signed: the generic path
+        ap.sendto(_attitude_frame(8, sysid=2), ("127.0.0.1", port))  # another system: the generic path
+        await settle(lambda: generic == [1, 7, 8])
+        assert lane == [2, 3, 4] and link.lane_frames == 4
+        assert link.parse_errors == 1 and link.route_conflicts == 1
+        assert [attitude_fields(f)[0] for f in recorded if f[7] == 30 and f[2] == 0] == [1, 2, 3, 4, 6, 8]  # type: ignore[index]
+        # (the flight record holds what arrived, the refused spoof too, as before the lane)
+        # liveness: a peer heard only through the lane does not expire while it streams
+        t_end = loop.time() + 1.2
+        t = 100
+        while loop.time() < t_end:
+            ap.sendto(_attitude_frame(t), ("127.0.0.1", port))
+            t += 1
+            link.send(_heartbeat(), to=(1, 1))  # (sending runs the expiry check)
+            await asyncio.sleep(0.02)
+        await settle(lambda: lane[-1] == t - 1)
+        got = await asyncio.wait_for(loop.sock_recv(ap, 512), 1.0)
+        assert Parser().feed(got)  # still routed to the autopilot's address
+        assert link.peer_count == 1  # the spoofer, silent since, expired; the autopilot did not
+        assert generic == [1, 7, 8]  # never forgotten and re-learned: every frame of it took the lane
+    finally:
+        ap.close()
+        spoof.close()
+        await link.close()
