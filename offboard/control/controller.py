@@ -247,7 +247,10 @@ class AttitudeController:
         x2 = (x1[0] + ts * rate[0], x1[1] + ts * rate[1], x1[2] + ts * rate[2])  # eq. (12)
         ang_wrapped = x1
         error = (reference_rad[0] - x1[0], reference_rad[1] - x1[1], reference_rad[2] - x1[2])
-        if not all(math.isfinite(x) for x in (*x2, meas.omega_r_rad_s, *reference_rad)):
+        # all finite: NaN and ±inf survive a sum; finite angles, rates and references cannot overflow it (a sum
+        # that overflowed anyway would be refused as invalid: the safe side). One call per sample, not eight.
+        if not math.isfinite(x2[0] + x2[1] + x2[2] + meas.omega_r_rad_s + reference_rad[0] + reference_rad[1]
+                             + reference_rad[2]):
             return self._invalid(error)
 
         d_ndo = self._ndo.update(x2)
@@ -313,7 +316,7 @@ class AttitudeController:
                 # Anti-windup: do not integrate in the direction that deepens the saturation.
                 du_di = int_sign / (g[a] * r1)
                 hold[a] = du_di * error[a] * ud > 0.0
-        if not all(math.isfinite(x) for x in u_dem):
+        if not (math.isfinite(u_dem[0]) and math.isfinite(u_dem[1]) and math.isfinite(u_dem[2])):
             return self._invalid(error)
         u_applied = (u[0], u[1], u[2])
         self._last_u = u_applied

@@ -27,16 +27,16 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple, Protocol
 
 from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.kinematics import euler_rates_from_body_rates
 from offboard.control.model import Vec3
 from offboard.link.frames import quat_from_euler
-from offboard.link.mavlink import MAVLinkMessage, mavlink
+from offboard.link.mavlink import AttitudeFields, MAVLinkMessage, mavlink
 from offboard.service.modes import OutputSetup
-from offboard.service.output import ATTITUDE_IGNORE, RATES_IGNORE, AttitudeOutput
+from offboard.service.output import ATTITUDE_IGNORE, RATES_IGNORE, AttitudeOutput, AttitudeTarget, RatesOutput
 from offboard.service.reference import Reference
 from offboard.service.timing import SampleClock
 from offboard.service.vertical import VerticalLoop
@@ -46,9 +46,11 @@ __all__ = ["Envelope", "FlightLoop", "FlightStats", "StepRecord"]
 log = logging.getLogger(__name__)
 
 LIFT_OFF_M = 0.3  # during a take-off, below this height above the start the controller is held reset
+_ALL_AXES = (True, True, True)
 GIMBAL_LIMIT_RAD = math.radians(85.0)  # |pitch| beyond this: eq. (1) is ill-conditioned, refuse the sample
 Trip = Callable[[str], None]
 Send = Callable[[MAVLinkMessage], None]
+SendAttitudeTarget = Callable[[int, int, tuple[float, float, float, float], Vec3, float], None]
 Excitation = Callable[[float], float | None]  # s since it started → the excited axis' setpoint, None = done
 ExcitationLog = list[tuple[int, float, float]]  # (time_boot_ms, setpoint sent, response measured)
 
@@ -97,11 +99,12 @@ class FlightStats:
     errors: int = 0
     last_latency_s: float = 0.0
     max_latency_s: float = 0.0
-    kinds: dict[str, int] = field(default_factory=dict)
 
 
-def _finite(*xs: float) -> bool:
-    return all(math.isfinite(x) for x in xs)
+def _finite6(att: AttitudeFields) -> bool:
+    """ATTITUDE's six angles and rates all finite (one isfinite on their sum: NaN and ±inf propagate, and
+    float32 fields cannot overflow a double's sum; a sum that overflows anyway is refused, which is safe)."""
+    return math.isfinite(att[1] + att[2] + att[3] + att[4] + att[5] + att[6])
 
 
 class FlightLoop:
@@ -114,6 +117,7 @@ class FlightLoop:
         *,
         send: Send,
         target: Callable[[], tuple[int, int]],
+        send_attitude_target: SendAttitudeTarget | None = None,
         axes: tuple[bool, bool, bool] = (True, True, True),
         envelope: Envelope | None = None,
         standby: bool = True,
@@ -128,6 +132,7 @@ class FlightLoop:
         self.standby_enabled = standby
         self._send = send
         self._target = target
+        self._send_attitude_target = send_attitude_target  # (time_boot_ms, type_mask, q, rates, thrust): packed
         self._on_trip = on_trip
         self.clock = SampleClock(controller.ts_s)
         self.stats = FlightStats()
@@ -137,6 +142,7 @@ class FlightLoop:
         self._heading = 0.0
         self._last_u: Vec3 | None = None
         self._last_msg: MAVLinkMessage | None = None
+        self._last_setpoint: AttitudeTarget | None = None  # the last valid answer, when packed without a message
         self._last_thrust = vertical.hover_thrust
         self._needs_reset = True
         self._climb_to_m: float | None = None
@@ -191,23 +197,29 @@ class FlightLoop:
 
     # -- the per-sample path ----------------------------------------------------------------
     def on_attitude(self, msg: MAVLinkMessage) -> None:
+        """One ATTITUDE message (#30)."""
+        self.on_sample((int(msg.time_boot_ms), float(msg.roll), float(msg.pitch), float(msg.yaw),
+                        float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)))
+
+    def on_sample(self, att: AttitudeFields) -> None:
+        """One ATTITUDE as its fields (what the session's fast lane delivers)."""
         t0 = time.perf_counter()
         try:
-            self._sample(msg)
+            self._sample(att)
         except Exception:  # never crash in flight: count it, tell the supervisor, keep answering
             self.stats.errors += 1
             log.exception("flight loop: sample failed")
             self._trip("an exception in the control loop")
         dt = time.perf_counter() - t0
-        self.stats.last_latency_s = dt
-        self.stats.max_latency_s = max(self.stats.max_latency_s, dt)
+        st = self.stats
+        st.last_latency_s = dt
+        st.max_latency_s = max(st.max_latency_s, dt)
 
-    def _sample(self, msg: MAVLinkMessage) -> None:
+    def _sample(self, att: AttitudeFields) -> None:
         st = self.stats
         st.samples += 1
-        t_ms = int(msg.time_boot_ms)
-        kind = self.clock.classify(t_ms)
-        st.kinds[kind] = st.kinds.get(kind, 0) + 1
+        t_ms = att[0]
+        kind = self.clock.classify(t_ms)  # the clock counts the kinds
         if kind in ("duplicate", "late"):
             st.ignored += 1
             return
@@ -222,10 +234,10 @@ class FlightLoop:
             st.reboots += 1
             self._needs_reset = True
             self._engage_ms = None
-        euler = (float(msg.roll), float(msg.pitch), float(msg.yaw))
-        body = (float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))
+        euler = (att[1], att[2], att[3])
+        body = (att[4], att[5], att[6])
         now_s = t_ms / 1000.0
-        valid = _finite(*euler, *body) and abs(euler[1]) < GIMBAL_LIMIT_RAD
+        valid = _finite6(att) and abs(euler[1]) < GIMBAL_LIMIT_RAD
         if not self.in_control or self.tripped is not None:
             if valid and self.standby_enabled:
                 self._send_standby(euler, now_s, t_ms)
@@ -236,12 +248,15 @@ class FlightLoop:
             self._send_hold(t_ms)
             return
         env = self.envelope
-        tilt = math.acos(max(-1.0, min(1.0, math.cos(euler[0]) * math.cos(euler[1]))))
-        if tilt > env.max_tilt_rad or max(abs(x) for x in body) > env.max_rate_rad_s:
+        # tilt (the angle between body z and the vertical) = acos(cos φ cos θ): compared through its cosine
+        tilted = math.cos(euler[0]) * math.cos(euler[1]) < math.cos(env.max_tilt_rad)
+        lim = env.max_rate_rad_s
+        if tilted or abs(body[0]) > lim or abs(body[1]) > lim or abs(body[2]) > lim:
+            tilt = math.acos(max(-1.0, min(1.0, math.cos(euler[0]) * math.cos(euler[1]))))
             self._trip(
                 f"left the envelope (tilt {math.degrees(tilt):.1f}° > {math.degrees(env.max_tilt_rad):.0f}°"
-                if tilt > env.max_tilt_rad
-                else f"left the envelope (body rate > {math.degrees(env.max_rate_rad_s):.0f}°/s"
+                if tilted
+                else f"left the envelope (body rate > {math.degrees(lim):.0f}°/s"
             )
             self._send_standby(euler, now_s, t_ms)
             return
@@ -276,9 +291,10 @@ class FlightLoop:
             self._send_hold(t_ms)
             return
         u = self._mask_axes(out.u)
-        flown = [abs(out.error_rad[a]) for a in range(3) if self.axes[a]]
-        if flown and max(flown) > env.divergence_error_rad:
-            self._trip(f"diverged (attitude error {math.degrees(max(flown)):.1f}° on a flown axis)")
+        err, ax = out.error_rad, self.axes
+        worst = max(abs(err[0]) if ax[0] else 0.0, abs(err[1]) if ax[1] else 0.0, abs(err[2]) if ax[2] else 0.0)
+        if worst > env.divergence_error_rad:
+            self._trip(f"diverged (attitude error {math.degrees(worst):.1f}° on a flown axis)")
         st.controlled += 1
         self._send_u(u, euler, now_s, t_ms)
         sink = self.telemetry
@@ -339,7 +355,7 @@ class FlightLoop:
 
     def _mask_axes(self, u: Vec3) -> Vec3:
         """Axes the law does not fly: rates → 0 rate; attitude → level / held heading; actuator → 0."""
-        if all(self.axes):
+        if self.axes == _ALL_AXES:
             return u
         name = self.setup.name
         hold = (0.0, 0.0, self._heading) if name == "attitude" else (0.0, 0.0, 0.0)
@@ -356,23 +372,40 @@ class FlightLoop:
 
     def _send_u(self, u: Vec3, euler: Vec3, now_s: float, t_ms: int) -> None:
         thrust = self._thrust(euler, now_s)
-        msg = self.setup.encoder.message(u, euler, t_ms * 1000, self._target(), thrust)
+        enc = self.setup.encoder
         self._last_u = u
-        self._last_msg = msg
-        self._send(msg)
+        if isinstance(enc, RatesOutput | AttitudeOutput):
+            sp = enc.setpoint(u, euler, thrust)
+            self._last_setpoint = sp
+            self._send_target(t_ms, sp)
+        else:
+            msg = enc.message(u, euler, t_ms * 1000, self._target(), thrust)
+            self._last_msg = msg
+            self._send(msg)
         self.stats.answered += 1
 
-    def _send_hold(self, t_ms: int) -> None:
-        """An invalid sample: keep the last valid command's meaning."""
+    def _send_target(self, t_ms: int, sp: AttitudeTarget) -> None:
+        """SET_ATTITUDE_TARGET: packed straight to bytes where the session can (``send_attitude_target``)."""
+        fast = self._send_attitude_target
+        if fast is not None:
+            fast(t_ms & 0xFFFFFFFF, sp.type_mask, sp.q, sp.rates, sp.thrust)
+            return
         tgt = self._target()
-        thrust = self._last_thrust
-        if self.setup.name == "rates" or self._last_msg is None:
-            msg = mavlink.MAVLink_set_attitude_target_message(
-                t_ms & 0xFFFFFFFF, tgt[0], tgt[1], ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, thrust
-            )
+        self._send(mavlink.MAVLink_set_attitude_target_message(
+            t_ms & 0xFFFFFFFF, tgt[0], tgt[1], sp.type_mask, list(sp.q), *sp.rates, sp.thrust
+        ))
+
+    def _send_hold(self, t_ms: int) -> None:
+        """An invalid sample: keep the last valid command's meaning (rates: zero rates; attitude: the last
+        setpoint, stamped with this sample; actuator: the last message)."""
+        name = self.setup.name
+        if name == "attitude" and self._last_setpoint is not None:
+            self._send_target(t_ms, self._last_setpoint)
+        elif name == "actuator" and self._last_msg is not None:
+            self._send(self._last_msg)
         else:
-            msg = self._last_msg
-        self._send(msg)
+            self._send_target(t_ms, AttitudeTarget(ATTITUDE_IGNORE, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                                   self._last_thrust))
         self.stats.answered += 1
 
     def _send_standby(self, euler: Vec3, now_s: float, t_ms: int) -> None:

@@ -20,17 +20,30 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 from offboard.control.kinematics import body_rates_from_euler_rates
 from offboard.control.model import Vec3
 from offboard.link.frames import quat_from_euler
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 
-__all__ = ["ActuatorOutput", "AttitudeOutput", "OutputEncoder", "RatesOutput"]
+__all__ = ["ActuatorOutput", "AttitudeOutput", "AttitudeTarget", "OutputEncoder", "RatesOutput"]
 
 ATTITUDE_IGNORE = 128  # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 RATES_IGNORE = 7  # roll, pitch and yaw rates ignored: quaternion + thrust
+
+
+class AttitudeTarget(NamedTuple):
+    """SET_ATTITUDE_TARGET's content (the rates and attitude outputs), before the link packs it."""
+
+    type_mask: int
+    q: tuple[float, float, float, float]
+    rates: Vec3
+    thrust: float
+
+
+_NO_ROTATION = (1.0, 0.0, 0.0, 0.0)
+_ZERO3 = (0.0, 0.0, 0.0)
 
 
 class OutputEncoder(Protocol):
@@ -101,21 +114,23 @@ class RatesOutput:
 
     def body_rates(self, u: Vec3, euler_rad: Vec3) -> Vec3:
         """Euler-rate setpoint → body rates (eq. 1), clamped; anything non-finite gives 0."""
-        if not all(math.isfinite(x) for x in (*u, *euler_rad)):
-            return (0.0, 0.0, 0.0)
+        if not math.isfinite(u[0] + u[1] + u[2] + euler_rad[0] + euler_rad[1] + euler_rad[2]):
+            return (0.0, 0.0, 0.0)  # something non-finite (or a sum so large it overflowed: also refused)
         p, q, r = body_rates_from_euler_rates(euler_rad, u)
         lim = self.rate_limit_rad_s
         return (max(-lim, min(lim, p)), max(-lim, min(lim, q)), max(-lim, min(lim, r)))
 
+    def setpoint(self, u: Vec3, euler_rad: Vec3, thrust: float | None = None) -> AttitudeTarget:
+        """Body rates (eq. 1, clamped) + thrust; the attitude ignored."""
+        return AttitudeTarget(
+            ATTITUDE_IGNORE, _NO_ROTATION, self.body_rates(u, euler_rad),
+            _thrust_field(thrust, self.hover_thrust, euler_rad, self.max_thrust_factor),
+        )
+
     def message(
         self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int], thrust: float | None = None
     ) -> MAVLinkMessage:
-        p, q, r = self.body_rates(u, euler_rad)
-        thrust = _thrust_field(thrust, self.hover_thrust, euler_rad, self.max_thrust_factor)
-        return mavlink.MAVLink_set_attitude_target_message(
-            (time_usec // 1000) & 0xFFFFFFFF, target[0], target[1], ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0],
-            p, q, r, thrust,
-        )
+        return _attitude_target_message(self.setpoint(u, euler_rad, thrust), time_usec, target)
 
 
 @dataclass(frozen=True, slots=True)
@@ -136,11 +151,20 @@ class AttitudeOutput:
         r, p, y = (x if math.isfinite(x) else 0.0 for x in u)
         return (max(-lim, min(lim, r)), max(-lim, min(lim, p)), math.remainder(y, 2.0 * math.pi))
 
+    def setpoint(self, u: Vec3, euler_rad: Vec3, thrust: float | None = None) -> AttitudeTarget:
+        """Quaternion (tilt-limited) + thrust; the rates ignored."""
+        return AttitudeTarget(
+            RATES_IGNORE, quat_from_euler(*self.angles(u)), _ZERO3,
+            _thrust_field(thrust, self.hover_thrust, euler_rad, self.max_thrust_factor),
+        )
+
     def message(
         self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int], thrust: float | None = None
     ) -> MAVLinkMessage:
-        q = quat_from_euler(*self.angles(u))
-        thrust = _thrust_field(thrust, self.hover_thrust, euler_rad, self.max_thrust_factor)
-        return mavlink.MAVLink_set_attitude_target_message(
-            (time_usec // 1000) & 0xFFFFFFFF, target[0], target[1], RATES_IGNORE, list(q), 0.0, 0.0, 0.0, thrust
-        )
+        return _attitude_target_message(self.setpoint(u, euler_rad, thrust), time_usec, target)
+
+
+def _attitude_target_message(sp: AttitudeTarget, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage:
+    return mavlink.MAVLink_set_attitude_target_message(
+        (time_usec // 1000) & 0xFFFFFFFF, target[0], target[1], sp.type_mask, list(sp.q), *sp.rates, sp.thrust
+    )

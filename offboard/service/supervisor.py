@@ -258,7 +258,7 @@ class Supervisor:
             convention = "thrust" if opts & AP_GUID_OPTIONS_THRUST else "climb_rate"
             log.info("ArduPilot GUID_OPTIONS = %d: the thrust field is %s", opts, convention.replace("_", " "))
         self.loop = self._build_loop(1.0 / rate, VerticalLoop(hover, convention))
-        unsub.append(s.subscribe("ATTITUDE", self.loop.on_attitude))
+        unsub.append(s.subscribe_attitude(self.loop.on_sample))
         vertical = self.loop.vertical
         unsub.append(
             s.subscribe("LOCAL_POSITION_NED", lambda m: vertical.on_position(m.z, m.vz, m.time_boot_ms / 1000.0))
@@ -363,6 +363,7 @@ class Supervisor:
             self.config.reference,
             send=self.session.send_to_autopilot,
             target=lambda: self.session.target,
+            send_attitude_target=self.session.send_attitude_target,
             axes=self.config.axes,
             envelope=self.config.envelope,
             standby=self.spec.name == "px4",
@@ -647,8 +648,7 @@ class Supervisor:
             if time.monotonic() >= next_status:
                 next_status += cfg.status_interval_s
                 self._status()
-            with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(self._stop.wait(), 0.05)
+            await asyncio.sleep(0.05)  # (a wait_for on the stop event would build a task 20 times a second)
         if loop.in_control:
             ok = await self._hand_back("stop requested", automatic=False)
             if not ok:

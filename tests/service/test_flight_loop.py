@@ -24,7 +24,11 @@ M = mavlink
 TS = 0.01
 
 
-def make_loop(output: str = "rates", axes: tuple[bool, bool, bool] = (True, True, True)) -> tuple[FlightLoop, list]:
+def make_loop(
+    output: str = "rates", axes: tuple[bool, bool, bool] = (True, True, True), packed: bool = True
+) -> tuple[FlightLoop, list]:
+    """``packed``: the controlled answers go through the codec's packer (as in `offboard run`), the rest through
+    message objects; False: all through message objects. Either way every answer is parsed back from bytes."""
     pset = load_param_set(output)
     setup = output_setup(output, pset.inner_loop, TS, hover_thrust=0.5)
     ctl = AttitudeController(pset.design_at(TS), setup.model, u_limit=setup.u_limit)
@@ -34,8 +38,12 @@ def make_loop(output: str = "rates", axes: tuple[bool, bool, bool] = (True, True
     def send(msg: object) -> None:  # through real bytes, as the link would
         sent.extend(parser.feed(codec.encode(msg), datagram=True))
 
+    def send_packed(t_ms: int, mask: int, q: tuple, rates: tuple, thrust: float) -> None:
+        sent.extend(parser.feed(codec.attitude_target(t_ms, (1, 1), mask, q, rates, thrust), datagram=True))
+
     loop = FlightLoop(
-        setup, ctl, VerticalLoop(0.5), Reference(), send=send, target=lambda: (1, 1), axes=axes, standby=True
+        setup, ctl, VerticalLoop(0.5), Reference(), send=send, target=lambda: (1, 1), axes=axes, standby=True,
+        send_attitude_target=send_packed if packed else None,
     )
     return loop, sent
 
@@ -178,6 +186,38 @@ def test_whatever_arrives_what_leaves_is_finite_and_limited(samples: list[tuple[
     for m in sent:
         check_finite_and_limited(m)
     assert loop.stats.errors == 0
+
+
+_FIELDS = ("time_boot_ms", "target_system", "target_component", "type_mask", "q", "body_roll_rate",
+           "body_pitch_rate", "body_yaw_rate", "thrust")
+
+
+@pytest.mark.parametrize("output", ["rates", "attitude"])
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(
+            st.integers(min_value=-5, max_value=30),
+            st.floats(allow_nan=True, allow_infinity=True, width=32),
+            st.floats(min_value=-1.5, max_value=1.5, width=32),
+        ),
+        min_size=1,
+        max_size=30,
+    )
+)
+def test_packed_answers_are_the_message_answers(output: str, samples: list[tuple[int, float, float]]) -> None:
+    """The flight loop's packed answers (`offboard run`'s path) decode to exactly what the message-object path
+    sends, sample for sample — controlled, invalid-hold and tripped alike."""
+    runs = []
+    for packed in (True, False):
+        loop, sent = make_loop(output, packed=packed)
+        loop.take_control()
+        t = 10_000
+        for dt, roll, pitch in samples:
+            t = max(0, t + dt)
+            loop.on_attitude(attitude(t, roll=roll, pitch=pitch, yaw=0.4))
+        runs.append([tuple(getattr(m, f) for f in _FIELDS) for m in sent])
+    assert runs[0] == runs[1]
 
 
 def test_sample_clock_rate_is_the_stream_mean_not_the_median_gap() -> None:
