@@ -11,12 +11,16 @@ bytes only (msgid, and time_boot_ms at the start of both payloads), so it costs 
 
 Peers: ``ours`` — `offboard run --engage --arm --configure` (rates output, the shipped design at the rate);
 ``pymavlink`` — a minimal loop (recv_match ATTITUDE → set_attitude_target_send); ``floor`` — a client
-that answers each ATTITUDE datagram with a pre-encoded setpoint carrying its time_boot_ms, without
-decoding anything (its CRC is not recomputed: the bridge drops it; it measures the transport's floor);
-``mavsdk`` — MAVSDK 4.x (its native API, as a companion computer): ``set_attitude_rate`` per
-``telemetry.attitude_euler``. MAVSDK stamps setpoints with its own clock, so its setpoint answers the
-latest unanswered ATTITUDE; its offboard plugin also re-sends the last setpoint at 20 Hz by itself, and a
-re-send that beats the answer is counted as it (a few per cent of samples at 250 Hz: it flatters MAVSDK).
+that answers each ATTITUDE datagram with a pre-encoded setpoint carrying its time_boot_ms and a recomputed
+CRC, without decoding anything (it measures the transport's floor); ``mavsdk`` — MAVSDK 4.x (its native
+API, as a companion computer): ``set_attitude_rate`` per ``telemetry.attitude_euler``. MAVSDK stamps
+setpoints with its own clock, so its setpoint answers the latest unanswered ATTITUDE; its offboard plugin
+also re-sends the last setpoint at 20 Hz by itself, and a re-send that beats the answer is counted as it (a
+few per cent of samples at 250 Hz: it flatters MAVSDK).
+
+Every peer flies the same thing: after a second of setpoints it switches the vehicle to OFFBOARD and arms it
+(the floor blindly, the others until HEARTBEAT shows it). A disarmed sim-bridge skips its physics, so a peer
+that left it disarmed would share the two cores with a bridge using a quarter less CPU than ours does.
 """
 
 from __future__ import annotations
@@ -38,6 +42,8 @@ __all__ = ["PEERS", "TimingRelay", "bench_loop", "free_port", "process_usage"]
 PEERS = ("ours", "pymavlink", "floor", "mavsdk")
 _ATTITUDE = b"\x1e\x00\x00"
 _SETPOINT = b"\x52\x00\x00"
+_HEARTBEAT = b"\x00\x00\x00"
+_PX4_OFFBOARD = 6  # PX4 main mode (custom_mode bits 16..23)
 
 
 def free_port() -> int:
@@ -79,6 +85,8 @@ class TimingRelay(threading.Thread):
         self._latest: float | None = None
         self.first_ms: int | None = None
         self.last_ms: int | None = None
+        self.heartbeats = 0  # the vehicle's HEARTBEATs while measuring, and of them armed in OFFBOARD
+        self.heartbeats_flying = 0
         self.stop = threading.Event()
 
     def close(self) -> None:
@@ -111,6 +119,11 @@ class TimingRelay(threading.Thread):
                     with contextlib.suppress(OSError):
                         self.b.sendto(data, peer)
                         self.to_peer += 1
+                    if v2 and data[7:10] == _HEARTBEAT and data[6] == 1 and self.measuring:
+                        hb = data[10:-2] + bytes(9)  # custom_mode u32, type, autopilot, base_mode, … (zeros trimmed)
+                        self.heartbeats += 1
+                        armed = hb[6] & 0x80  # MAV_MODE_FLAG_SAFETY_ARMED
+                        self.heartbeats_flying += bool(armed and (hb[2] == _PX4_OFFBOARD))
                     if v2 and data[7:10] == _ATTITUDE and self.measuring:
                         key = data[10:14]
                         self.sent_at[key] = now
@@ -151,7 +164,7 @@ def process_usage(pid: int) -> tuple[float, float]:
 
 
 _PYMAVLINK_PEER = """
-import sys, math
+import sys, time
 from pymavlink import mavutil
 port, rate = int(sys.argv[1]), float(sys.argv[2])
 c = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, source_component=191,
@@ -159,25 +172,37 @@ c = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=1, sourc
 c.wait_heartbeat(timeout=15)
 c.mav.command_long_send(1, 1, 511, 0, 30, 1e6 / rate, 0, 0, 0, 0, 0)
 q = [1.0, 0.0, 0.0, 0.0]
+check = time.monotonic() + 1.0
 while True:
     m = c.recv_match(type="ATTITUDE", blocking=True, timeout=5)
     if m is None:
         break
     c.mav.set_attitude_target_send(m.time_boot_ms, 1, 1, 128, q, 0.0, 0.0, 0.0, 0.5)
+    if time.monotonic() >= check:  # after a second of setpoints, OFFBOARD and arm, until HEARTBEAT shows both
+        check += 1.0
+        if c.flightmode != "OFFBOARD":
+            c.mav.command_long_send(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0)
+        elif not c.motors_armed():
+            c.mav.command_long_send(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
 """
 
 _FLOOR_PEER = """
-import socket, sys
+import socket, sys, time
+from fastcrc.crc16 import mcrf4xx
 from pymavlink.dialects.v20 import ardupilotmega as mav
 port, rate = int(sys.argv[1]), float(sys.argv[2])
 m = mav.MAVLink(None, srcSystem=1, srcComponent=191)
 ask = m.command_long_encode(1, 1, 511, 0, 30, 1e6 / rate, 0, 0, 0, 0, 0).pack(m)
+offboard = m.command_long_encode(1, 1, 176, 0, 1, 6, 0, 0, 0, 0, 0).pack(m)
+arm = m.command_long_encode(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0).pack(m)
 canned = bytearray(m.set_attitude_target_encode(0, 1, 1, 128, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, 0.5).pack(m))
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 s.bind(("127.0.0.1", port))
 s.settimeout(5)
 data, addr = s.recvfrom(65536)
 s.sendto(ask, addr)
+t0 = time.monotonic()
+blind = [(t0 + 1.0, offboard), (t0 + 1.5, arm), (t0 + 2.0, offboard), (t0 + 2.5, arm)]  # it reads no answers
 while True:
     try:
         data, addr = s.recvfrom(65536)
@@ -185,7 +210,11 @@ while True:
         break
     if data[0] == 0xFD and data[7:10] == b"\\x1e\\x00\\x00":
         canned[10:14] = data[10:14]
+        crc = mcrf4xx(bytes(canned[1:-2]) + b"\\x31")  # CRC_EXTRA of SET_ATTITUDE_TARGET
+        canned[-2], canned[-1] = crc & 0xFF, crc >> 8
         s.sendto(canned, addr)
+        if blind and time.monotonic() >= blind[0][0]:
+            s.sendto(blind.pop(0)[1], addr)
 """
 
 
@@ -193,6 +222,7 @@ _MAVSDK_PEER = """
 import asyncio, sys
 from mavsdk import ComponentType
 from mavsdk.asyncio import Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.offboard import AttitudeRate
@@ -206,6 +236,17 @@ async def main():
         tel, off = TelemetryAsync(system), OffboardAsync(system)
         await tel.set_rate_attitude_euler(rate)
         hold = AttitudeRate(0.0, 0.0, 0.0, 0.5)
+        await off.set_attitude_rate(hold)
+
+        async def engage():  # as any offboard client: setpoints first, then OFFBOARD, then arm
+            await asyncio.sleep(1.0)
+            for step in (off.start, ActionAsync(system).arm):
+                try:
+                    await step()
+                except Exception as exc:
+                    print("mavsdk peer:", exc, file=sys.stderr)
+
+        task = asyncio.create_task(engage())
         async for _ in tel.subscribe_attitude_euler():
             await off.set_attitude_rate(hold)
 
@@ -272,4 +313,5 @@ def bench_loop(rate_hz: float, seconds: float, peer: str = "ours", warmup_s: flo
         "cpu_share": {n: (cpu1[n][0] - cpu0[n][0]) / wall for n in cpu0},
         "rss_mb_start": cpu0["peer"][1],
         "rss_mb_end": cpu1["peer"][1],
+        "flying_fraction": relay.heartbeats_flying / relay.heartbeats if relay.heartbeats else 0.0,
     }
