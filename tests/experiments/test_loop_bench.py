@@ -1,5 +1,6 @@
 """`offboard bench loop`: the interface outside checks use — each peer answers every ATTITUDE through the
-timing relay at the asked rate, with finite latency figures and the process figures present."""
+timing relay at the asked rate, with finite latency figures and the process figures present, and each flies
+the vehicle (armed, OFFBOARD), so the bridge beside it does the same work whichever peer is measured."""
 
 from __future__ import annotations
 
@@ -21,3 +22,4 @@ def test_bench_loop_measures_each_peer(peer: str) -> None:
     lat = r["latency_us"]
     assert 0 < lat["p50"] <= lat["p99"] <= lat["max"] < 1e6
     assert r["rss_mb_start"] > 0 and r["rss_mb_end"] > 0 and r["cpu_share"]["peer"] > 0
+    assert r["flying_fraction"] > 0  # the vehicle's HEARTBEAT showed it armed in OFFBOARD: the same work for all
