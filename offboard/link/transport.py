@@ -191,8 +191,8 @@ class Link:
             return lambda: None
         lane = _Lane(src, msgid, handle)
         peer = self._routes.get(src)
-        if isinstance(peer, tuple) and peer in self._udp_peers:
-            lane.peer = peer
+        if peer in self._udp_peers:
+            lane.peer = peer  # (a UDP peer: an address tuple)
         self._lane = lane
 
         def remove() -> None:
@@ -324,9 +324,9 @@ class Link:
     def _expire_peers(self, now: float) -> None:
         self._next_expiry = now + 1.0
         lane = self._lane
-        if lane is not None and lane.peer is not None and lane.frames != lane.seen:
+        if lane is not None and lane.peer in self._udp_peers and lane.frames != lane.seen:
             lane.seen = lane.frames  # the lane's peer spoke since the last check: it lives
-            if self._udp_peers.get(lane.peer) != _FIXED:
+            if self._udp_peers[lane.peer] != _FIXED:
                 self._udp_peers[lane.peer] = now
         for peer, seen in list(self._udp_peers.items()):
             if seen != _FIXED and now - seen > PEER_EXPIRY_S:
@@ -398,8 +398,8 @@ class Link:
                     continue
                 self._routes[src] = peer
             lane = self._lane
-            if lane is not None and lane.src == src and lane.peer != peer and isinstance(peer, tuple):
-                lane.peer = peer  # bound here: from now on its frames take the lane
+            if lane is not None and lane.src == src and lane.peer != peer and peer in self._udp_peers:
+                lane.peer = peer  # bound here (a UDP peer): from now on its frames take the lane
             try:
                 self._on_message(self, msg)
             except Exception:  # a handler bug must not kill the link

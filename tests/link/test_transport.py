@@ -201,3 +201,35 @@ async def test_the_fast_lane_keeps_every_rule_of_the_generic_path(monkeypatch: p
         ap.close()
         spoof.close()
         await link.close()
+
+
+async def test_a_tcp_link_keeps_the_generic_path_and_no_phantom_udp_peer() -> None:
+    """The lane is for UDP datagrams: over TCP every ATTITUDE takes the generic path (all delivered, none by the
+    lane), and the TCP connection never becomes a UDP peer."""
+    port = _free_port(socket.SOCK_STREAM)
+    got: list[int] = []
+    link = Link(parse_url(f"tcpin:127.0.0.1:{port}"), Codec(1, 191),
+                lambda lk, m: got.append(int(m.time_boot_ms)) if m.get_type() == "ATTITUDE" else None)
+    await link.open()
+    try:
+        _reader, writer = await asyncio.open_connection("127.0.0.1", port)
+        writer.write(_attitude_frame(1))
+        await writer.drain()
+        for _ in range(200):
+            if got:
+                break
+            await asyncio.sleep(0.005)
+        link.add_lane((1, 1), 30, lambda frame: True)
+        for t in (2, 3):
+            writer.write(_attitude_frame(t))
+        await writer.drain()
+        for _ in range(200):
+            if len(got) == 3:
+                break
+            await asyncio.sleep(0.005)
+        link._next_expiry = 0.0  # run the expiry (and the lane's liveness) check now
+        link.send(_heartbeat())
+        assert got == [1, 2, 3] and link.lane_frames == 0 and link.peer_count == 1
+        writer.close()
+    finally:
+        await link.close()
