@@ -36,7 +36,14 @@ from offboard.control.model import Vec3
 from offboard.link.frames import quat_from_euler
 from offboard.link.mavlink import AttitudeFields, MAVLinkMessage, mavlink
 from offboard.service.modes import OutputSetup
-from offboard.service.output import ATTITUDE_IGNORE, RATES_IGNORE, AttitudeOutput, AttitudeTarget, RatesOutput
+from offboard.service.output import (
+    ATTITUDE_IGNORE,
+    RATES_IGNORE,
+    AttitudeOutput,
+    AttitudeTarget,
+    RatesOutput,
+    attitude_target_message,
+)
 from offboard.service.reference import Reference
 from offboard.service.timing import SampleClock
 from offboard.service.vertical import VerticalLoop
@@ -390,10 +397,7 @@ class FlightLoop:
         if fast is not None:
             fast(t_ms & 0xFFFFFFFF, sp.type_mask, sp.q, sp.rates, sp.thrust)
             return
-        tgt = self._target()
-        self._send(mavlink.MAVLink_set_attitude_target_message(
-            t_ms & 0xFFFFFFFF, tgt[0], tgt[1], sp.type_mask, list(sp.q), *sp.rates, sp.thrust
-        ))
+        self._send(attitude_target_message(sp, (t_ms & 0xFFFFFFFF) * 1000, self._target()))
 
     def _send_hold(self, t_ms: int) -> None:
         """An invalid sample: keep the last valid command's meaning (rates: zero rates; attitude: the last

@@ -27,7 +27,14 @@ from offboard.control.model import Vec3
 from offboard.link.frames import quat_from_euler
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 
-__all__ = ["ActuatorOutput", "AttitudeOutput", "AttitudeTarget", "OutputEncoder", "RatesOutput"]
+__all__ = [
+    "ActuatorOutput",
+    "AttitudeOutput",
+    "AttitudeTarget",
+    "OutputEncoder",
+    "RatesOutput",
+    "attitude_target_message",
+]
 
 ATTITUDE_IGNORE = 128  # ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
 RATES_IGNORE = 7  # roll, pitch and yaw rates ignored: quaternion + thrust
@@ -130,7 +137,7 @@ class RatesOutput:
     def message(
         self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int], thrust: float | None = None
     ) -> MAVLinkMessage:
-        return _attitude_target_message(self.setpoint(u, euler_rad, thrust), time_usec, target)
+        return attitude_target_message(self.setpoint(u, euler_rad, thrust), time_usec, target)
 
 
 @dataclass(frozen=True, slots=True)
@@ -161,10 +168,11 @@ class AttitudeOutput:
     def message(
         self, u: Vec3, euler_rad: Vec3, time_usec: int, target: tuple[int, int], thrust: float | None = None
     ) -> MAVLinkMessage:
-        return _attitude_target_message(self.setpoint(u, euler_rad, thrust), time_usec, target)
+        return attitude_target_message(self.setpoint(u, euler_rad, thrust), time_usec, target)
 
 
-def _attitude_target_message(sp: AttitudeTarget, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage:
+def attitude_target_message(sp: AttitudeTarget, time_usec: int, target: tuple[int, int]) -> MAVLinkMessage:
+    """``sp`` as a pymavlink message (what a codec packs without one: :meth:`Codec.attitude_target`)."""
     return mavlink.MAVLink_set_attitude_target_message(
         (time_usec // 1000) & 0xFFFFFFFF, target[0], target[1], sp.type_mask, list(sp.q), *sp.rates, sp.thrust
     )
