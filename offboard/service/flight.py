@@ -34,11 +34,13 @@ from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.kinematics import euler_rates_from_body_rates
 from offboard.control.model import Vec3
 from offboard.link.frames import quat_from_euler
-from offboard.link.mavlink import AttitudeFields, MAVLinkMessage, mavlink
+from offboard.link.mavlink import AttitudeFields, MAVLinkMessage
 from offboard.service.modes import OutputSetup
 from offboard.service.output import (
     ATTITUDE_IGNORE,
+    NO_ROTATION,
     RATES_IGNORE,
+    ZERO_RATES,
     AttitudeOutput,
     AttitudeTarget,
     RatesOutput,
@@ -337,27 +339,22 @@ class FlightLoop:
             self._needs_reset = True  # the law takes over from here, bumplessly
             on_done()
             return
-        tgt = self._target()
         thrust = self._thrust(euler, now_s)
         if self.setup.name == "attitude":
             sp = [0.0, 0.0, self._heading]
             sp[axis] += value
             lim = self.setup.encoder.tilt_limit_rad if isinstance(self.setup.encoder, AttitudeOutput) else 0.6
             q = quat_from_euler(max(-lim, min(lim, sp[0])), max(-lim, min(lim, sp[1])), sp[2])
-            msg = mavlink.MAVLink_set_attitude_target_message(
-                t_ms & 0xFFFFFFFF, tgt[0], tgt[1], RATES_IGNORE, list(q), 0.0, 0.0, 0.0, thrust
-            )
+            target = AttitudeTarget(RATES_IGNORE, q, ZERO_RATES, thrust)
             y = euler[axis] if axis < 2 else math.remainder(euler[2] - self._heading, 2.0 * math.pi)
         else:
             lim = self.setup.u_limit[axis]
             rates = [0.0, 0.0, 0.0]
             rates[axis] = max(-lim, min(lim, value))
-            msg = mavlink.MAVLink_set_attitude_target_message(
-                t_ms & 0xFFFFFFFF, tgt[0], tgt[1], ATTITUDE_IGNORE, [1.0, 0.0, 0.0, 0.0], *rates, thrust
-            )
+            target = AttitudeTarget(ATTITUDE_IGNORE, NO_ROTATION, (rates[0], rates[1], rates[2]), thrust)
             value, y = rates[axis], body[axis]
         log.append((t_ms, value, y))
-        self._send(msg)
+        self._send_target(t_ms, target)
         self.stats.answered += 1
 
     def _mask_axes(self, u: Vec3) -> Vec3:
@@ -408,21 +405,14 @@ class FlightLoop:
         elif name == "actuator" and self._last_msg is not None:
             self._send(self._last_msg)
         else:
-            self._send_target(t_ms, AttitudeTarget(ATTITUDE_IGNORE, (1.0, 0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                                                   self._last_thrust))
+            self._send_target(t_ms, AttitudeTarget(ATTITUDE_IGNORE, NO_ROTATION, ZERO_RATES, self._last_thrust))
         self.stats.answered += 1
 
     def _send_standby(self, euler: Vec3, now_s: float, t_ms: int) -> None:
         if not self.in_control:
             self.vertical.hold_here(now_s)  # so a switch to OFFBOARD holds this altitude
         thrust = self._thrust(euler, now_s)
-        q = quat_from_euler(0.0, 0.0, euler[2])
-        tgt = self._target()
-        self._send(
-            mavlink.MAVLink_set_attitude_target_message(
-                t_ms & 0xFFFFFFFF, tgt[0], tgt[1], RATES_IGNORE, list(q), 0.0, 0.0, 0.0, thrust
-            )
-        )
+        self._send_target(t_ms, AttitudeTarget(RATES_IGNORE, quat_from_euler(0.0, 0.0, euler[2]), ZERO_RATES, thrust))
         self.stats.standby += 1
         self.stats.answered += 1
 

@@ -28,6 +28,8 @@ from offboard.link.frames import quat_from_euler
 from offboard.link.mavlink import MAVLinkMessage, mavlink
 
 __all__ = [
+    "NO_ROTATION",
+    "ZERO_RATES",
     "ActuatorOutput",
     "AttitudeOutput",
     "AttitudeTarget",
@@ -49,8 +51,8 @@ class AttitudeTarget(NamedTuple):
     thrust: float
 
 
-_NO_ROTATION = (1.0, 0.0, 0.0, 0.0)
-_ZERO3 = (0.0, 0.0, 0.0)
+NO_ROTATION = (1.0, 0.0, 0.0, 0.0)  # the quaternion of a setpoint whose attitude is ignored
+ZERO_RATES = (0.0, 0.0, 0.0)  # the body rates of a setpoint whose rates are ignored, or of a hold
 
 
 class OutputEncoder(Protocol):
@@ -130,7 +132,7 @@ class RatesOutput:
     def setpoint(self, u: Vec3, euler_rad: Vec3, thrust: float | None = None) -> AttitudeTarget:
         """Body rates (eq. 1, clamped) + thrust; the attitude ignored."""
         return AttitudeTarget(
-            ATTITUDE_IGNORE, _NO_ROTATION, self.body_rates(u, euler_rad),
+            ATTITUDE_IGNORE, NO_ROTATION, self.body_rates(u, euler_rad),
             _thrust_field(thrust, self.hover_thrust, euler_rad, self.max_thrust_factor),
         )
 
@@ -161,7 +163,7 @@ class AttitudeOutput:
     def setpoint(self, u: Vec3, euler_rad: Vec3, thrust: float | None = None) -> AttitudeTarget:
         """Quaternion (tilt-limited) + thrust; the rates ignored."""
         return AttitudeTarget(
-            RATES_IGNORE, quat_from_euler(*self.angles(u)), _ZERO3,
+            RATES_IGNORE, quat_from_euler(*self.angles(u)), ZERO_RATES,
             _thrust_field(thrust, self.hover_thrust, euler_rad, self.max_thrust_factor),
         )
 
