@@ -15,7 +15,16 @@ from typing import Any
 from fastcrc.crc16 import mcrf4xx  # MAVLink's CRC (X.25 / MCRF4XX) in C: what pymavlink itself uses
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-__all__ = ["AttitudeFields", "Codec", "MAVLinkMessage", "Parser", "attitude_fields", "attitude_message", "mavlink"]
+__all__ = [
+    "AttitudeFields",
+    "Codec",
+    "MAVLinkMessage",
+    "Parser",
+    "attitude_fields",
+    "attitude_message",
+    "attitude_of",
+    "mavlink",
+]
 
 log = logging.getLogger(__name__)
 
@@ -105,17 +114,23 @@ def attitude_fields(frame: bytes) -> AttitudeFields | None:
     return _ATTITUDE_STRUCT.unpack(frame[10:end] + bytes(_ATTITUDE_STRUCT.size - mlen))
 
 
+def attitude_of(msg: MAVLinkMessage) -> AttitudeFields:
+    """An ATTITUDE message object's fields (what :func:`attitude_fields` gets from a frame)."""
+    return (int(msg.time_boot_ms), float(msg.roll), float(msg.pitch), float(msg.yaw),
+            float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))
+
+
 def attitude_message(data: bytes) -> MAVLinkMessage | None:
     """One unsigned MAVLink 2 ATTITUDE frame — the message every sample of the flight loop starts from —
     decoded without pymavlink's generic ``decode``: the same message object (fields, header, CRC, buffer),
     the same CRC check (None when it fails); a third of the time. Checked against ``decode`` in the tests."""
+    fields = attitude_fields(data)
+    if fields is None:
+        return None
     mlen = data[1]
     end = 10 + mlen
     crc = data[end] | (data[end + 1] << 8)
-    if mcrf4xx(data[1:end] + _ATTITUDE_CRC_EXTRA) != crc:
-        return None
-    payload = data[10:end] if mlen >= _ATTITUDE_STRUCT.size else data[10:end] + bytes(_ATTITUDE_STRUCT.size - mlen)
-    m = _ATTITUDE(*_ATTITUDE_STRUCT.unpack_from(payload))
+    m = _ATTITUDE(*fields)
     buf = bytearray(data)
     m._signed = False
     m._msgbuf = buf

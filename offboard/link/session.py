@@ -30,7 +30,15 @@ from typing import Any
 from pymavlink import mavutil
 
 from offboard.errors import CommandRejectedError, LinkTimeoutError, ParamRefusedError
-from offboard.link.mavlink import AttitudeFields, Codec, MAVLinkMessage, attitude_fields, attitude_message, mavlink
+from offboard.link.mavlink import (
+    AttitudeFields,
+    Codec,
+    MAVLinkMessage,
+    attitude_fields,
+    attitude_message,
+    attitude_of,
+    mavlink,
+)
 from offboard.link.params import Flavour, decode_param_value, encode_param_value, param_id_str
 from offboard.link.security import LinkSecurity
 from offboard.link.transport import Link, parse_url
@@ -338,8 +346,7 @@ class AutopilotSession:
                 if not fut.done():
                     fut.set_result(msg)
         elif mtype == "ATTITUDE" and self._attitude_listeners:
-            fields: AttitudeFields = (int(msg.time_boot_ms), float(msg.roll), float(msg.pitch), float(msg.yaw),
-                                      float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed))
+            fields = attitude_of(msg)
             for afn in self._attitude_listeners:
                 afn(fields)
             if self._close_lane is None:  # the target's route is bound now: its next ATTITUDEs take the lane

@@ -34,7 +34,7 @@ from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.kinematics import euler_rates_from_body_rates
 from offboard.control.model import Vec3
 from offboard.link.frames import quat_from_euler
-from offboard.link.mavlink import AttitudeFields, MAVLinkMessage
+from offboard.link.mavlink import AttitudeFields, MAVLinkMessage, attitude_of
 from offboard.service.modes import OutputSetup
 from offboard.service.output import (
     ATTITUDE_IGNORE,
@@ -207,8 +207,7 @@ class FlightLoop:
     # -- the per-sample path ----------------------------------------------------------------
     def on_attitude(self, msg: MAVLinkMessage) -> None:
         """One ATTITUDE message (#30)."""
-        self.on_sample((int(msg.time_boot_ms), float(msg.roll), float(msg.pitch), float(msg.yaw),
-                        float(msg.rollspeed), float(msg.pitchspeed), float(msg.yawspeed)))
+        self.on_sample(attitude_of(msg))
 
     def on_sample(self, att: AttitudeFields) -> None:
         """One ATTITUDE as its fields (what the session's fast lane delivers)."""
