@@ -23,6 +23,9 @@ def test_the_wheel_ships_the_presets_and_runs_from_anywhere(tmp_path: Path) -> N
         names = set(z.namelist())
     shipped = sorted(p.name for p in (ROOT / "params").glob("*.toml"))
     assert shipped and all(f"offboard/params/{n}" in names for n in shipped)
+    # every module of the checkout is in the wheel (a package left off the list installs a broken command)
+    sources = sorted(str(p.relative_to(ROOT)) for pkg in ("offboard", "sim_bridge") for p in (ROOT / pkg).rglob("*.py"))
+    assert len(sources) > 40 and [s for s in sources if s not in names] == []
     site = tmp_path / "site"
     subprocess.run(
         [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(whl)],
@@ -40,6 +43,7 @@ def test_the_wheel_ships_the_presets_and_runs_from_anywhere(tmp_path: Path) -> N
 
     where = run("-c", "import offboard; print(offboard.__file__)")
     assert where.stdout.strip().startswith(str(site)), where  # the installed copy, not the checkout
+    assert run("-c", "import offboard.campaign.execute").returncode == 0  # `offboard sweep`'s workers
     for preset in ("paper", "rates"):
         out = run("-m", "offboard.cli", "design", "--params", preset)
         assert out.returncode == 0, out.stderr
