@@ -129,12 +129,26 @@ def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
     add_security_args(p)
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: like argparse's, but the line is found only when asked (it walks the package)."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, help: str | None = None) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
+        from offboard.buildinfo import describe
+
+        print(describe())
+        parser.exit()
+
+
 def _build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="offboard",
         description="Discrete NDO + I/O-linearizing attitude controller: the paper's experiment offline and in "
         "loopback over MAVLink, designs, benchmarks.",
     )
+    parser.add_argument("--version", action=_VersionAction, help="the version; whether the per-sample path is compiled")
     sub = parser.add_subparsers(dest="command", required=True)
 
     sim = sub.add_parser("simulate", help="run the paper's Sec. VI experiment offline (three variants)")
@@ -575,6 +589,9 @@ def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
     from offboard.service.supervisor import RunConfig
 
     logging.basicConfig(level=args.log_level, format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
+    from offboard.buildinfo import describe
+
+    logging.getLogger("offboard").info("%s", describe())
     parse_url(args.connect)
     if getattr(args, "mqtt", None) is not None:
         from offboard.service.mqtt import parse_mqtt_url

@@ -24,6 +24,15 @@ from offboard.experiments.fault_proxy import FaultProxy, Faults
 os.environ.setdefault("MAVLINK20", "1")
 
 
+def pytest_configure(config: pytest.Config) -> None:
+    """.ci/run's second pass runs the tests against the compiled build: make sure they really import it."""
+    if os.environ.get("OFFBOARD_EXPECT_COMPILED") == "1":
+        from offboard.buildinfo import compiled_modules
+
+        if not compiled_modules():
+            raise pytest.UsageError("OFFBOARD_EXPECT_COMPILED=1 but this interpreter imports pure-Python offboard")
+
+
 def free_port(kind: int = socket.SOCK_DGRAM) -> int:
     with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))

@@ -44,6 +44,8 @@ def test_the_wheel_ships_the_presets_and_runs_from_anywhere(tmp_path: Path) -> N
     where = run("-c", "import offboard; print(offboard.__file__)")
     assert where.stdout.strip().startswith(str(site)), where  # the installed copy, not the checkout
     assert run("-c", "import offboard.campaign.execute").returncode == 0  # `offboard sweep`'s workers
+    version = run("-m", "offboard.cli", "--version")
+    assert version.returncode == 0 and version.stdout.startswith("ndo-offboard 0.1.0: pure Python"), version
     for preset in ("paper", "rates"):
         out = run("-m", "offboard.cli", "design", "--params", preset)
         assert out.returncode == 0, out.stderr

@@ -11,6 +11,7 @@ State convention (eqs. 8–10): ``x1 = Ξ(k)``, ``x2 = Ξ(k+1)``, per axis (roll
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol
 
 from offboard.control.errors import ParameterError
@@ -35,6 +36,12 @@ class PlantModel(Protocol):
     def f(self, x1: Vec3, x2: Vec3, omega_r_rad_s: float) -> Vec3:
         """Drift f_Ξ(k) of eq. (9), per axis."""
         ...
+
+
+def _per_axis(value: float | Sequence[float]) -> tuple[float, ...]:
+    """One value for all three axes, or the values given (their count is checked by the caller). Typed as wide
+    as what is checked: the compiled build (setup.py) refuses a narrower type before the check could."""
+    return (value, value, value) if isinstance(value, int | float) else tuple(value)
 
 
 def _check_ts(ts_s: float) -> None:
@@ -129,8 +136,8 @@ class RateLoopModel(_LinearLoopModel):
 
     __slots__ = ()
 
-    def __init__(self, tau_s: float | Vec3, ts_s: float) -> None:
-        taus = (tau_s, tau_s, tau_s) if isinstance(tau_s, int | float) else tuple(tau_s)
+    def __init__(self, tau_s: float | Sequence[float], ts_s: float) -> None:
+        taus = _per_axis(tau_s)
         _check_ts(ts_s)
         if len(taus) != 3 or not all(t > 0 and t < float("inf") for t in taus):
             raise ParameterError(f"rate-loop time constant must be > 0 s (one or three values), got {tau_s!r}")
@@ -156,11 +163,10 @@ class AttitudeLoopModel(_LinearLoopModel):
 
     __slots__ = ()
 
-    def __init__(self, omega_n_rad_s: float | Vec3, zeta: float | Vec3, ts_s: float) -> None:
+    def __init__(self, omega_n_rad_s: float | Sequence[float], zeta: float | Sequence[float], ts_s: float) -> None:
         """One ω_n, ζ for all axes or one per axis (roll, pitch, yaw: PX4 tunes yaw apart)."""
         _check_ts(ts_s)
-        wn = omega_n_rad_s if isinstance(omega_n_rad_s, tuple) else (omega_n_rad_s,) * 3
-        zt = zeta if isinstance(zeta, tuple) else (zeta,) * 3
+        wn, zt = _per_axis(omega_n_rad_s), _per_axis(zeta)
         if len(wn) != 3 or len(zt) != 3 or not all(
             0 < w < float("inf") and 0 < z < float("inf") for w, z in zip(wn, zt, strict=True)
         ):

@@ -37,6 +37,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from offboard.buildinfo import compiled_modules
+
 __all__ = ["PEERS", "TimingRelay", "bench_loop", "free_port", "process_usage"]
 
 PEERS = ("ours", "pymavlink", "floor", "mavsdk")
@@ -314,4 +316,6 @@ def bench_loop(rate_hz: float, seconds: float, peer: str = "ours", warmup_s: flo
         "rss_mb_start": cpu0["peer"][1],
         "rss_mb_end": cpu1["peer"][1],
         "flying_fraction": relay.heartbeats_flying / relay.heartbeats if relay.heartbeats else 0.0,
+        # ours runs in a child of this interpreter, same path: what imports compiled here does there
+        "compiled_modules": compiled_modules() if peer == "ours" else [],
     }
