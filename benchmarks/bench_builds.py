@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -26,9 +27,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def build_compiled(into: Path) -> Path:
+    """The compiled wheel from a clean copy of the checkout (a build/ left in it would be packed too)."""
+    src = into / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns("build", "dist", "*.egg-info", ".git", ".*cache",
+                                                             ".hypothesis", "*.so"))
     wheels = into / "wheel"
     env = {**os.environ, "OFFBOARD_MYPYC": "1"}
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "-w", str(wheels), str(ROOT)],
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "-w", str(wheels), str(src)],
                    check=True, env=env)
     (whl,) = wheels.glob("ndo_offboard-*.whl")
     site = into / "site"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -12,10 +13,17 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+# What a build leaves in a checkout: setuptools packs whatever build/ holds, so a stale one can ship a module
+# that the package list leaves out (it hid offboard.campaign's absence) or an old compiled one.
+BUILD_LEFTOVERS = shutil.ignore_patterns("build", "dist", "*.egg-info", ".git", ".*cache", ".hypothesis", "*.so")
+
+
 def test_the_wheel_ships_the_presets_and_runs_from_anywhere(tmp_path: Path) -> None:
     wheels = tmp_path / "wheels"
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=BUILD_LEFTOVERS)
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "-w", str(wheels), str(ROOT)],
+        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "-w", str(wheels), str(src)],
         check=True, capture_output=True, timeout=240,
     )
     (whl,) = wheels.glob("ndo_offboard-*.whl")
