@@ -23,6 +23,8 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
+from offboard.cli import _positive_float, _positive_int  # the CLI's own checks: a bad value fails before the build
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -47,8 +49,11 @@ def bench(pythonpath: Path, peer: str, rate: int, seconds: float, cwd: Path) -> 
     out = subprocess.run(
         [sys.executable, "-m", "offboard.cli", "bench", "loop", "--rate", str(rate), "--seconds", str(seconds),
          "--peer", peer, "--json"],
-        check=True, env=env, cwd=cwd, capture_output=True, text=True,
+        check=False, env=env, cwd=cwd, capture_output=True, text=True,
     )
+    if out.returncode != 0:
+        last = (out.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise SystemExit(f"bench_builds: `offboard bench loop --peer {peer}` failed ({out.returncode}): {last}")
     result: dict[str, Any] = json.loads(out.stdout)
     return result
 
@@ -72,9 +77,9 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rate", type=int, default=1000)
-    ap.add_argument("--seconds", type=float, default=30.0)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--rate", type=_positive_int, default=1000)
+    ap.add_argument("--seconds", type=_positive_float, default=30.0)
+    ap.add_argument("--repeats", type=_positive_int, default=3)
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
