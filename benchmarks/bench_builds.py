@@ -6,8 +6,10 @@ Prints figures; not a test.
 Builds the compiled wheel from this checkout (``OFFBOARD_MYPYC=1 pip wheel``, setup.py) into a temporary
 directory, then runs ``offboard bench loop`` for ``ours`` with the checkout's pure source, ``ours`` with the
 compiled build, and ``--peer pymavlink``, alternating, ``--repeats`` times each, and prints the medians (and
-ranges) of p50/p99/max latency, missed samples and CPU share, and the ratios to the pymavlink loop. Each run
-reports which build it flew (``compiled_modules``), so a build that silently fell back to pure Python shows.
+ranges) of p50/p99/max latency, missed samples and CPU share, and the ratios to the pymavlink loop: of the medians,
+and paired (each run against the pymavlink run of its round, with a sign test: at a tail the machine moves
+from minute to minute, a pair shares it). Each run reports which build it flew (``compiled_modules``), so a
+build that silently fell back to pure Python shows.
 """
 
 from __future__ import annotations
@@ -75,6 +77,18 @@ def summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def paired(ours: list[dict[str, Any]], peer: list[dict[str, Any]], q: str) -> dict[str, Any]:
+    """Each of our runs against the pymavlink run of the same round (minutes apart, the machine's state shared):
+    the ratios, how many are ≤ 1, and the two-sided sign test of "neither is lower more often" (scipy)."""
+    from scipy.stats import binomtest
+
+    ratios = [a["latency_us"][q] / b["latency_us"][q] for a, b in zip(ours, peer, strict=True)]
+    below = sum(r <= 1.0 for r in ratios)
+    return {"ratios": ratios, "ratio_median": statistics.median(ratios), "ratio_min": min(ratios),
+            "ratio_max": max(ratios), "at_or_below": below, "pairs": len(ratios),
+            "sign_test_p": binomtest(below, len(ratios), 0.5).pvalue}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rate", type=_positive_int, default=1000)
@@ -102,6 +116,7 @@ def main() -> int:
             "p50": out[name]["p50_us"]["median"] / ref["p50_us"]["median"],
             "p99": out[name]["p99_us"]["median"] / ref["p99_us"]["median"],
         }
+        out[name]["paired"] = {q: paired(runs[name], runs["pymavlink"], q) for q in ("p50", "p99")}
     if args.json:
         print(json.dumps({"rate_hz": args.rate, "seconds": args.seconds, "repeats": args.repeats, **out}, indent=1))
     else:
@@ -112,6 +127,11 @@ def main() -> int:
                   f"  cpu {s['cpu']['median']:.2f}  " + (
                       f"ratio p50 {s['ratio_to_pymavlink']['p50']:.2f} p99 {s['ratio_to_pymavlink']['p99']:.2f}"
                       if "ratio_to_pymavlink" in s else ""))
+        for name in ("pure", "compiled"):
+            for q, pr in out[name]["paired"].items():
+                print(f"{name:9s} {q} paired with the pymavlink run beside it: ratio median {pr['ratio_median']:.2f}"
+                      f" ({pr['ratio_min']:.2f}–{pr['ratio_max']:.2f}), at or below in {pr['at_or_below']} of"
+                      f" {pr['pairs']}, sign test p = {pr['sign_test_p']:.3f}")
     return 0
 
 
