@@ -27,7 +27,7 @@ from typing import Any, Literal
 import numpy as np
 
 from offboard.control.errors import DesignError, ParameterError
-from offboard.control.stability import jury_stable, map_pole
+from offboard.control.stability import jury_stable, map_pole, quadratic_roots
 
 __all__ = [
     "ControllerDesign",
@@ -294,7 +294,7 @@ def design_controller(spec: DesignSpec) -> ControllerDesign:
     loop_gain = gain * b0 / r1
     char = (1.0, -(1.0 + pole), pole + loop_gain)
     if not jury_stable(char):
-        roots = np.roots(char)
+        roots = quadratic_roots(*char)
         raise DesignError(
             "the closed loop obtained is unstable: characteristic polynomial "
             f"z² + {char[1]:.6g} z + {char[2]:.6g}, poles {', '.join(f'{r:.5g}' for r in roots)}"
@@ -308,8 +308,8 @@ def design_controller(spec: DesignSpec) -> ControllerDesign:
         precontroller_num=(gain * a_m[0], gain * a_m[1], gain * a_m[2]),
         precontroller_den=(1.0, -(1.0 + pole), pole),
         closed_loop_char=char,
-        closed_loop_poles=tuple(complex(r) for r in np.roots(char)),
-        model_poles=tuple(complex(r) for r in np.roots(a_m)),
+        closed_loop_poles=quadratic_roots(*char),
+        model_poles=quadratic_roots(*a_m),
         ndo_pole=1.0 - spec.ndo_gain,
     )
 

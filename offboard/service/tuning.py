@@ -20,12 +20,11 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
-import numpy as np
-
 from offboard.control.controller import AttitudeController
 from offboard.control.design import ControllerDesign, DesignSpec, design_controller, rediscretize
 from offboard.control.errors import ControlError
 from offboard.control.params import InnerLoopConfig, ParamSet
+from offboard.control.stability import quadratic_roots
 from offboard.link.params import Flavour, Kind, ParamError, ParamSpec, ParamTable, shortest_float32
 from offboard.service.flight import Envelope
 from offboard.service.modes import OutputSetup, output_setup
@@ -252,7 +251,7 @@ class Tuner:
             design = design_controller(spec)
             pairs = (("model A(z)", v["MDL_A1"], v["MDL_A2"]), ("closed loop D_C(z)", v["CL_A1"], v["CL_A2"]))
             for what, a1, a2 in pairs:
-                radius = max(abs(r) for r in np.roots([1.0, a1, a2]))
+                radius = max(abs(r) for r in quadratic_roots(1.0, a1, a2))
                 if radius > 1.0 - UNIT_CIRCLE_MARGIN:  # Jury's test passes a root on the circle, rounded
                     raise ParamError(f"{what} has a root at |z| = {radius:.12g}: on or outside the unit circle")
             inner = InnerLoopConfig(

@@ -1,4 +1,4 @@
-"""Jury criterion and pole mapping against numpy's roots."""
+"""Jury criterion, the quadratic formula and pole mapping against numpy's roots."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from offboard.control.stability import jury_stable, map_pole, pole_to_s
+from offboard.control.stability import jury_stable, map_pole, pole_to_s, quadratic_roots
 
 coeff = st.floats(min_value=-3.0, max_value=3.0, allow_nan=False)
 
@@ -29,6 +29,40 @@ def test_jury_margin_is_a_radius(c: list[float], margin: float) -> None:
     radius = float(np.max(np.abs(np.roots(c))))
     assume(abs(radius - (1.0 - margin)) > 1e-6)
     assert jury_stable(c, margin=margin) == (radius < 1.0 - margin)
+
+
+wide = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_subnormal=False)
+
+
+@given(wide, wide, wide)
+def test_quadratic_roots_agree_with_numpy(a: float, b: float, c: float) -> None:
+    assume(abs(a) > 1e-6)
+    ours = quadratic_roots(a, b, c)
+    scale = max(abs(z) for z in np.roots([a, b, c])) or 1.0
+    disc = b * b - 4 * a * c
+    # a (near-)double root is known only to √ε of its size, by any method: there Vieta's relations are the test
+    tol = 1e-9 if abs(disc) > 1e-6 * max(b * b, abs(4 * a * c)) else 1e-6
+    theirs = sorted(np.roots([a, b, c]), key=lambda z: (round(z.real / scale, 6), z.imag))
+    mine = sorted(ours, key=lambda z: (round(z.real / scale, 6), z.imag))
+    if tol == 1e-9:
+        for x, y in zip(mine, theirs, strict=True):
+            assert abs(x - y) <= tol * scale + 1e-300
+    assert abs((ours[0] + ours[1]) - (-b / a)) <= 1e-9 * max(scale, abs(b / a)) + 1e-300
+    assert abs(ours[0] * ours[1] - c / a) <= 1e-9 * max(scale * scale, abs(c / a)) + 1e-300
+
+
+def test_quadratic_roots_cases() -> None:
+    assert quadratic_roots(1.0, -2.0, 1.0) == (1 + 0j, 1 + 0j)  # a double root exactly (numpy splits it by ~1e-8)
+    assert quadratic_roots(1.0, 0.0, 0.0) == (0j, 0j)
+    assert quadratic_roots(1.0, 0.0, 1.0) == (1j, -1j)
+    r = quadratic_roots(1.0, -1e8, 1.0)  # roots 1e8 and 1e-8: no cancellation in the small one
+    assert sorted(abs(z) for z in r) == pytest.approx([1e-8, 1e8], rel=1e-12)
+    tiny = sorted(z.real for z in quadratic_roots(1.0, 3e-167, 0.0))  # b² underflows: numpy's answer
+    assert tiny == pytest.approx([-3e-167, 0.0], abs=1e-180)
+    with pytest.raises(ValueError, match="not a quadratic"):
+        quadratic_roots(0.0, 1.0, 1.0)
+    with pytest.raises(ValueError, match="finite"):
+        quadratic_roots(1.0, math.nan, 1.0)
 
 
 def test_paper_polynomials() -> None:
