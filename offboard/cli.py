@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import logging
 import math
 import os
 import sys
@@ -127,6 +128,10 @@ def _add_vehicle_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--status-interval", type=_positive_float, default=5.0, help="seconds between status lines")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_security_args(p)
+    rt = p.add_argument_group("real time (Linux; needs root, CAP_SYS_NICE or an rtprio limit)")
+    rt.add_argument("--rt-priority", type=_positive_int, metavar="N",
+                    help="run under SCHED_FIFO at priority N (1-99): a sample preempts every time-shared task")
+    rt.add_argument("--cpu", metavar="LIST", help="pin the service to these cores, e.g. 3 or 2-3")
 
 
 class _VersionAction(argparse.Action):
@@ -201,6 +206,9 @@ def _build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--seconds", type=_positive_float, default=30.0, help="bench loop: seconds measured")
     bench.add_argument("--peer", default="ours", choices=["ours", "pymavlink", "floor", "mavsdk"],
                        help="bench loop: our service, a minimal pymavlink loop, a no-decode floor, or MAVSDK 4.x")
+    bench.add_argument("--rt-priority", type=_positive_int, metavar="N",
+                       help="bench loop: the peer under SCHED_FIFO N (ours by its own --rt-priority, the others set "
+                       "from outside, as chrt does); the bridge and the relay stay time-shared")
 
     run = sub.add_parser(
         "run",
@@ -553,7 +561,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         if not 1.0 <= args.rate <= 2000.0:
             raise UsageError("--rate must be in 1..2000 Hz")
-        res = bench_loop(args.rate, args.seconds, args.peer)
+        if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
+            raise UsageError("--rt-priority must be 1..99")
+        res = bench_loop(args.rate, args.seconds, args.peer, rt_priority=args.rt_priority)
     elif args.what == "step":
         res = bench_step(args.params, samples=args.samples)
     else:
@@ -580,8 +590,6 @@ def _default_params(output: str, rate_hz: float | None) -> str:
 
 
 def _run_config(args: argparse.Namespace) -> tuple[Any, Any]:
-    import logging
-
     from offboard.control.params import load_param_set
     from offboard.link.transport import parse_url
     from offboard.service.flight import Envelope
@@ -687,13 +695,25 @@ def _cmd_identify(args: argparse.Namespace) -> int:
         out=args.out or Path(f"identified-{run_cfg.output}.toml"),
         min_vaf=args.min_vaf,
     )
+    _go_realtime(args)
     return run_identification(pset, cfg, serve)
+
+
+def _go_realtime(args: argparse.Namespace) -> None:
+    """--rt-priority / --cpu, before the event loop starts (its threads inherit them)."""
+    from offboard.service.realtime import Realtime, apply_realtime, parse_cpus
+
+    cpu = getattr(args, "cpu", None)
+    rt = Realtime(priority=getattr(args, "rt_priority", None), cpus=parse_cpus(cpu) if cpu is not None else None)
+    for line in apply_realtime(rt):
+        logging.getLogger("offboard").info("real time: %s", line)
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from offboard.service.run import run_service
 
     pset, config = _run_config(args)
+    _go_realtime(args)
     return run_service(pset, config)
 
 

@@ -38,6 +38,7 @@ from collections.abc import Callable
 from typing import Any
 
 from offboard.buildinfo import compiled_modules
+from offboard.errors import UsageError
 
 __all__ = ["PEERS", "TimingRelay", "bench_loop", "free_port", "process_usage"]
 
@@ -256,11 +257,13 @@ asyncio.run(main())
 """
 
 
-def _start_peer(peer: str, port: int, rate_hz: float) -> subprocess.Popen[bytes]:
+def _start_peer(peer: str, port: int, rate_hz: float, rt_priority: int | None = None) -> subprocess.Popen[bytes]:
     py = sys.executable
     if peer == "ours":
         cmd = [py, "-m", "offboard.cli", "run", "--connect", f"udpin:127.0.0.1:{port}", "--engage", "--arm",
                "--configure", "--rate", f"{rate_hz:g}", "--log-level", "WARNING", "--no-persist"]
+        if rt_priority is not None:
+            cmd += ["--rt-priority", str(rt_priority)]
     elif peer == "pymavlink":
         cmd = [py, "-c", _PYMAVLINK_PEER, str(port), f"{rate_hz:g}"]
     elif peer == "floor":
@@ -269,13 +272,27 @@ def _start_peer(peer: str, port: int, rate_hz: float) -> subprocess.Popen[bytes]
         cmd = [py, "-c", _MAVSDK_PEER, str(port), f"{rate_hz:g}"]
     else:
         raise ValueError(f"peer must be one of {', '.join(PEERS)}")
-    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    if rt_priority is not None and peer != "ours":  # as `chrt -f -p N PID` would: its main thread
+        try:
+            os.sched_setscheduler(proc.pid, os.SCHED_FIFO, os.sched_param(rt_priority))
+        except PermissionError:
+            proc.kill()
+            proc.wait()
+            raise UsageError(f"--rt-priority {rt_priority}: SCHED_FIFO not permitted (root or CAP_SYS_NICE)") from None
+    return proc
 
 
-def bench_loop(rate_hz: float, seconds: float, peer: str = "ours", warmup_s: float = 3.0) -> dict[str, Any]:
+def bench_loop(
+    rate_hz: float, seconds: float, peer: str = "ours", warmup_s: float = 3.0, *, rt_priority: int | None = None
+) -> dict[str, Any]:
     relay = TimingRelay(match_latest=peer == "mavsdk")
     relay.start()
-    peer_proc = _start_peer(peer, relay.peer_port, rate_hz)
+    try:
+        peer_proc = _start_peer(peer, relay.peer_port, rate_hz, rt_priority)
+    except BaseException:
+        relay.close()
+        raise
     time.sleep(0.3)
     bridge = subprocess.Popen([sys.executable, "-m", "sim_bridge.cli", "--flavour", "px4", "--log-level",
                                "WARNING", "--connect", f"udpout:127.0.0.1:{relay.bridge_port}"],
@@ -318,4 +335,5 @@ def bench_loop(rate_hz: float, seconds: float, peer: str = "ours", warmup_s: flo
         "flying_fraction": relay.heartbeats_flying / relay.heartbeats if relay.heartbeats else 0.0,
         # ours runs in a child of this interpreter, same path: what imports compiled here does there
         "compiled_modules": compiled_modules() if peer == "ours" else [],
+        "rt_priority": rt_priority,
     }
