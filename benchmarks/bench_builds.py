@@ -1,7 +1,7 @@
 """The loop over MAVLink with the pure-Python and the compiled build, beside the bare pymavlink loop, in one sitting.
 Prints figures; not a test.
 
-    python3 benchmarks/bench_builds.py [--rate 1000] [--seconds 30] [--repeats 3] [--json]
+    python3 benchmarks/bench_builds.py [--rate 1000] [--seconds 30] [--repeats 3] [--rt-priority N] [--json]
 
 Builds the compiled wheel from this checkout (``OFFBOARD_MYPYC=1 pip wheel``, setup.py) into a temporary
 directory, then runs ``offboard bench loop`` for ``ours`` with the checkout's pure source, ``ours`` with the
@@ -46,11 +46,14 @@ def build_compiled(into: Path) -> Path:
     return site
 
 
-def bench(pythonpath: Path, peer: str, rate: int, seconds: float, cwd: Path) -> dict[str, Any]:
+def bench(
+    pythonpath: Path, peer: str, rate: int, seconds: float, cwd: Path, rt_priority: int | None = None
+) -> dict[str, Any]:
     env = {**os.environ, "PYTHONPATH": str(pythonpath)}
+    rt = ["--rt-priority", str(rt_priority)] if rt_priority is not None else []
     out = subprocess.run(
         [sys.executable, "-m", "offboard.cli", "bench", "loop", "--rate", str(rate), "--seconds", str(seconds),
-         "--peer", peer, "--json"],
+         "--peer", peer, "--json", *rt],
         check=False, env=env, cwd=cwd, capture_output=True, text=True,
     )
     if out.returncode != 0:
@@ -86,7 +89,7 @@ def paired(ours: list[dict[str, Any]], peer: list[dict[str, Any]], q: str) -> di
     below = sum(r <= 1.0 for r in ratios)
     return {"ratios": ratios, "ratio_median": statistics.median(ratios), "ratio_min": min(ratios),
             "ratio_max": max(ratios), "at_or_below": below, "pairs": len(ratios),
-            "sign_test_p": binomtest(below, len(ratios), 0.5).pvalue}
+            "sign_test_p": float(binomtest(below, len(ratios), 0.5).pvalue)}
 
 
 def main() -> int:
@@ -94,6 +97,8 @@ def main() -> int:
     ap.add_argument("--rate", type=_positive_int, default=1000)
     ap.add_argument("--seconds", type=_positive_float, default=30.0)
     ap.add_argument("--repeats", type=_positive_int, default=3)
+    ap.add_argument("--rt-priority", type=_positive_int, metavar="N",
+                    help="every peer under SCHED_FIFO N (offboard bench loop --rt-priority)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
@@ -103,7 +108,7 @@ def main() -> int:
         runs: dict[str, list[dict[str, Any]]] = {k: [] for k in variants}
         for i in range(args.repeats):
             for name, (path, peer) in variants.items():
-                r = bench(path, peer, args.rate, args.seconds, cwd)
+                r = bench(path, peer, args.rate, args.seconds, cwd, args.rt_priority)
                 runs[name].append(r)
                 lat = r["latency_us"]
                 print(f"run {i + 1} {name:9s} p50 {lat['p50']:6.0f} p99 {lat['p99']:6.0f} max {lat['max']:6.0f} µs"
@@ -118,7 +123,8 @@ def main() -> int:
         }
         out[name]["paired"] = {q: paired(runs[name], runs["pymavlink"], q) for q in ("p50", "p99")}
     if args.json:
-        print(json.dumps({"rate_hz": args.rate, "seconds": args.seconds, "repeats": args.repeats, **out}, indent=1))
+        print(json.dumps({"rate_hz": args.rate, "seconds": args.seconds, "repeats": args.repeats,
+                          "rt_priority": args.rt_priority, **out}, indent=1))
     else:
         for name, s in out.items():
             print(f"{name:9s} p50 {s['p50_us']['median']:6.0f} ({s['p50_us']['min']:.0f}–{s['p50_us']['max']:.0f})"
