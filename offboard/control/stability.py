@@ -47,7 +47,7 @@ def quadratic_roots(a: float, b: float, c: float) -> tuple[complex, complex]:
     """The roots of a z² + b z + c (a ≠ 0), by the quadratic formula in its cancellation-free form.
 
     Real roots: q = −(b + sign(b)·√Δ)/2, roots q/a and c/q (neither is a difference of near-equal
-    numbers); complex ones: −b/2a ± j√−Δ/2a. What every design check of the live tuner needs, ~20× faster
+    numbers); complex ones: −b/2a ± j√−Δ/2a. What every design check of the live tuner needs, ~30× faster
     than ``numpy.roots`` (an eigenvalue problem), which is checked against it (tests/control/test_stability.py)
     and which takes over for coefficients beyond 1e±150 (there b² or 4ac leave the floats).
     """

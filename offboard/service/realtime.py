@@ -58,6 +58,8 @@ def apply_realtime(rt: Realtime) -> list[str]:
 
     UsageError, before anything flies, if the system refuses (privilege) or the cores do not exist."""
     done: list[str] = []
+    if rt.priority is not None and not 1 <= rt.priority <= MAX_PRIORITY:  # checked before anything changes
+        raise UsageError(f"--rt-priority must be 1..{MAX_PRIORITY}, got {rt.priority}")
     if rt.cpus is not None:
         if not hasattr(os, "sched_setaffinity"):
             raise UsageError("--cpu: CPU affinity is not available on this system (Linux only)")
@@ -69,8 +71,6 @@ def apply_realtime(rt: Realtime) -> list[str]:
         os.sched_setaffinity(0, rt.cpus)
         done.append(f"pinned to core(s) {', '.join(map(str, sorted(rt.cpus)))}")
     if rt.priority is not None:
-        if not 1 <= rt.priority <= MAX_PRIORITY:
-            raise UsageError(f"--rt-priority must be 1..{MAX_PRIORITY}, got {rt.priority}")
         if not hasattr(os, "sched_setscheduler"):
             raise UsageError("--rt-priority: SCHED_FIFO is not available on this system (Linux only)")
         try:
