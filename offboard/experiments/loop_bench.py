@@ -39,6 +39,7 @@ from typing import Any
 
 from offboard.buildinfo import compiled_modules
 from offboard.errors import UsageError
+from offboard.link.socket_drops import drops_at_port
 
 __all__ = ["PEERS", "TimingRelay", "bench_loop", "free_port", "process_usage"]
 
@@ -300,6 +301,7 @@ def bench_loop(
     try:
         time.sleep(warmup_s)
         cpu0 = {n: process_usage(p.pid) for n, p in (("peer", peer_proc), ("bridge", bridge))}
+        drops0 = drops_at_port(relay.peer_port)
         t0 = time.monotonic()
         relay.measuring = True
         time.sleep(seconds)
@@ -307,6 +309,7 @@ def bench_loop(
         wall = time.monotonic() - t0
         time.sleep(0.05)
         cpu1 = {n: process_usage(p.pid) for n, p in (("peer", peer_proc), ("bridge", bridge))}
+        drops1 = drops_at_port(relay.peer_port)
     finally:
         relay.close()
         for p in (peer_proc, bridge):
@@ -336,4 +339,6 @@ def bench_loop(
         # ours runs in a child of this interpreter, same path: what imports compiled here does there
         "compiled_modules": compiled_modules() if peer == "ours" else [],
         "rt_priority": rt_priority,
+        # datagrams the kernel dropped unread at the peer's socket while measuring (None: it does not say)
+        "peer_socket_drops": drops1 - drops0 if drops0 is not None and drops1 is not None else None,
     }

@@ -45,6 +45,7 @@ from typing import Any, Literal
 from offboard.errors import UsageError
 from offboard.link.mavlink import Codec, MAVLinkMessage, Parser
 from offboard.link.security import LinkSecurity, new_signing_state
+from offboard.link.socket_drops import udp_drops
 
 __all__ = ["Link", "LinkUrl", "parse_url"]
 
@@ -159,6 +160,7 @@ class Link:
         self._next_expiry = 0.0
         self.recorder: Callable[[bytes, bool], None] | None = None  # (frame, sent?) for a flight record
         self._udp: asyncio.DatagramTransport | None = None
+        self._drops_at_close: int | None = None
         self._udp_peers: dict[Peer, float] = {}
         self._tcp_server: asyncio.Server | None = None
         self._tcp_writers: dict[object, asyncio.StreamWriter] = {}
@@ -173,6 +175,15 @@ class Link:
     @property
     def parse_errors(self) -> int:
         return self._retired[0] + self.lane_errors + sum(p.errors for p in self._parsers.values())
+
+    @property
+    def socket_drops(self) -> int | None:
+        """UDP datagrams the kernel dropped at our socket, unread (:mod:`offboard.link.socket_drops`): the
+        machine or the service did not keep up. None on other links or where the kernel does not say."""
+        if self._udp is None or self._udp.is_closing():
+            return self._drops_at_close
+        sock = self._udp.get_extra_info("socket")
+        return udp_drops(sock) if sock is not None else None
 
     @property
     def lane_frames(self) -> int:
@@ -280,6 +291,7 @@ class Link:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await t
         if self._udp is not None:
+            self._drops_at_close = self.socket_drops
             self._udp.close()
         for w in list(self._tcp_writers.values()):
             w.close()

@@ -120,6 +120,11 @@ class RunConfig:
 Mission = Callable[["Supervisor"], Awaitable[None]]
 
 
+def _dropped(n: int | None) -> str:
+    """The status line's note of datagrams the kernel dropped at our socket (none where it does not say)."""
+    return "" if n is None else f"; {n} dropped unread by the kernel"
+
+
 class Supervisor:
     def __init__(self, pset: ParamSet, config: RunConfig, mission: Mission | None = None) -> None:
         """``mission``: instead of flying until stopped, run it once in control, then hand back."""
@@ -172,6 +177,9 @@ class Supervisor:
                 print(f"frames refused: {lk.parse_errors} malformed, {lk.signing_refused} unsigned or wrongly signed, "
                       f"{lk.sysid_refused} from systems not allowed, {lk.route_conflicts} from a second address",
                       flush=True)
+            if lk.socket_drops:
+                print(f"socket: {lk.socket_drops} datagrams dropped by the kernel, unread (the machine or the service "
+                      "did not keep up)", flush=True)
             if tlog is not None:
                 tlog.close()
                 print(f"flight record: {tlog.sent} frames sent, {tlog.received} received -> {tlog.path}", flush=True)
@@ -689,7 +697,7 @@ class Supervisor:
         log.info(
             "%s; %s; ATTITUDE %.1f Hz; %d samples (%d in control, %d standby, %d invalid, %d gaps, "
             "%d early, %d late or doubled); step ≤ %.2f ms; frames refused: %d malformed, %d signing, %d sysid, "
-            "%d second address",
+            "%d second address%s",
             "in control" if loop.in_control else "standby",
             self.session.mode,
             rate or 0.0,
@@ -705,4 +713,5 @@ class Supervisor:
             link.signing_refused,
             link.sysid_refused,
             link.route_conflicts,
+            _dropped(link.socket_drops),
         )

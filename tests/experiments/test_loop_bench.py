@@ -23,3 +23,5 @@ def test_bench_loop_measures_each_peer(peer: str) -> None:
     assert 0 < lat["p50"] <= lat["p99"] <= lat["max"] < 1e6
     assert r["rss_mb_start"] > 0 and r["rss_mb_end"] > 0 and r["cpu_share"]["peer"] > 0
     assert r["flying_fraction"] > 0  # the vehicle's HEARTBEAT showed it armed in OFFBOARD: the same work for all
+    if sys.platform.startswith("linux"):  # found by the port each peer listens on, whichever process holds it
+        assert isinstance(r["peer_socket_drops"], int) and r["peer_socket_drops"] >= 0, r
