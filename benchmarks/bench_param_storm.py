@@ -19,29 +19,14 @@ import sys
 import time
 from typing import Any
 
+from bench_soak import latency_us, read_param, vehicle_with_gcs  # this directory: the same vehicle and ground station
 from pymavlink import mavutil
 
 from offboard.cli import _positive_float, _positive_int
-from offboard.experiments.loop_bench import TimingRelay, free_port, process_usage
+from offboard.experiments.loop_bench import TimingRelay, process_usage
 
 PY = sys.executable
 M = mavutil.mavlink
-
-
-def _read(gcs: Any, name: str) -> float:
-    for _ in range(5):
-        gcs.mav.param_request_read_send(1, 191, name.encode(), -1)
-        deadline = time.monotonic() + 1.0
-        while time.monotonic() < deadline:
-            m = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.2)
-            if m is not None and m.get_srcComponent() == 191 and m.param_id == name:
-                return float(m.param_value)
-    raise SystemExit(f"no {name} from the service")
-
-
-def _q(values: list[float], p: float) -> float:
-    v = sorted(values)
-    return v[min(len(v) - 1, int(p * (len(v) - 1)))] if v else float("nan")
 
 
 def main() -> int:
@@ -55,21 +40,15 @@ def main() -> int:
 
     relay = TimingRelay(measuring=False)
     relay.start()
-    gcs_port = free_port()
-    bridge = subprocess.Popen([PY, "-m", "sim_bridge.cli", "--flavour", "px4", "--log-level", "WARNING",
-                               "--connect", f"udpout:127.0.0.1:{relay.bridge_port}",
-                               "--connect", f"udpout:127.0.0.1:{gcs_port}"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, dialect="ardupilotmega")
+    bridge, gcs = vehicle_with_gcs(relay)
     svc = None
     try:
-        gcs.wait_heartbeat(timeout=15)
         svc = subprocess.Popen([PY, "-m", "offboard.cli", "run", "--connect", f"udpin:127.0.0.1:{relay.peer_port}",
                                 "--engage", "--arm", "--configure", "--rate", f"{args.rate:g}", "--no-persist",
                                 "--log-level", "WARNING"],
                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         time.sleep(5.0)  # handshake, arming, in control
-        base = _read(gcs, "NDO_L")
+        base = read_param(gcs, "NDO_L")
         gains = (base, 1.25 * base)
         points: list[dict[str, Any]] = [{"sets": 0, "rss_mb": process_usage(svc.pid)[1]}]
         echoes = 0
@@ -114,7 +93,7 @@ def main() -> int:
         "rss_mb_start": points[0]["rss_mb"], "rss_mb_end": points[-1]["rss_mb"],
         "early_bytes_per_set": per_set(points[0], points[half]),
         "late_bytes_per_set": per_set(points[half], points[-1]),
-        "latency_us": {"p50": _q(lat, 0.5) * 1e6, "p99": _q(lat, 0.99) * 1e6, "max": max(lat, default=0.0) * 1e6},
+        "latency_us": latency_us(lat),
         "missed_fraction": max(0.0, 1.0 - ans / att) if att else 1.0,
         "handed_back_early": any("handing back" in ln and "stop requested" not in ln for ln in out.splitlines()),
     }

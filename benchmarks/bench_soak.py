@@ -31,7 +31,7 @@ PY = sys.executable
 M = mavutil.mavlink
 
 
-def _q(values: list[float], p: float) -> float:
+def quantile(values: list[float], p: float) -> float:
     v = sorted(values)
     return v[min(len(v) - 1, int(p * (len(v) - 1)))] if v else math.nan
 
@@ -53,7 +53,27 @@ def count_tlog(path: Path, service_compid: int = 191) -> dict[str, int]:
     return {"sent": sent, "received": received}
 
 
-def _read(gcs: Any, name: str) -> float:
+def latency_us(lat_s: list[float]) -> dict[str, float]:
+    """p50, p99 and max of latencies in seconds, in µs."""
+    return {"p50": quantile(lat_s, 0.5) * 1e6, "p99": quantile(lat_s, 0.99) * 1e6, "max": max(lat_s, default=0.0) * 1e6}
+
+
+def vehicle_with_gcs(relay: TimingRelay) -> tuple[subprocess.Popen[bytes], Any]:
+    """A PX4-flavoured sim-bridge sending to ``relay`` (the service's side) and to a ground station (pymavlink,
+    sysid 255) on a link of its own, as QGroundControl beside a companion computer; the GCS has its HEARTBEAT."""
+    gcs_port = free_port()
+    bridge = subprocess.Popen([PY, "-m", "sim_bridge.cli", "--flavour", "px4", "--log-level", "WARNING",
+                               "--connect", f"udpout:127.0.0.1:{relay.bridge_port}",
+                               "--connect", f"udpout:127.0.0.1:{gcs_port}"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, dialect="ardupilotmega")
+    if gcs.wait_heartbeat(timeout=15) is None:
+        bridge.kill()
+        raise SystemExit("no HEARTBEAT from sim-bridge")
+    return bridge, gcs
+
+
+def read_param(gcs: Any, name: str) -> float:
     for _ in range(5):
         gcs.mav.param_request_read_send(1, 191, name.encode(), -1)
         deadline = time.monotonic() + 1.0
@@ -75,13 +95,7 @@ def main() -> int:
 
     relay = TimingRelay(measuring=False)
     relay.start()
-    gcs_port = free_port()
-    bridge = subprocess.Popen([PY, "-m", "sim_bridge.cli", "--flavour", "px4", "--log-level", "WARNING",
-                               "--connect", f"udpout:127.0.0.1:{relay.bridge_port}",
-                               "--connect", f"udpout:127.0.0.1:{gcs_port}"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{gcs_port}", source_system=255, dialect="ardupilotmega")
-    gcs.wait_heartbeat(timeout=15)
+    bridge, gcs = vehicle_with_gcs(relay)
     int32 = M.MAV_PARAM_TYPE_INT32
     # the paper's schedule as N on the channels, at half scale: eq. (30) goes on after 20 s and reaches 28.8 N at
     # 22.5 s and 37 N later, beyond the 24 N a channel has (nothing can reject that); at 0.5 its peak is 18.7 N
@@ -100,7 +114,7 @@ def main() -> int:
     windows: list[dict[str, Any]] = []
     try:
         time.sleep(5.0)  # handshake, arming, in control
-        gains = (_read(gcs, "NDO_L"),) * 2
+        gains = (read_param(gcs, "NDO_L"),) * 2
         gains = (gains[0], 1.25 * gains[0])  # the rate's own observer gain and a quarter faster, alternately
         relay.measuring = True
         t_end = time.monotonic() + args.minutes * 60.0
@@ -123,7 +137,7 @@ def main() -> int:
             att, ans = relay.attitudes - att0, relay.answered - ans0
             windows.append({
                 "t_min": round((time.monotonic() - t_end) / 60.0 + args.minutes, 2),
-                "latency_us": {"p50": _q(lat, 0.5) * 1e6, "p99": _q(lat, 0.99) * 1e6, "max": max(lat) * 1e6},
+                "latency_us": latency_us(lat),
                 "missed_fraction": max(0.0, 1.0 - ans / att) if att else 1.0,  # answers cross window edges
                 "rss_mb": rss,
                 "roll_rms_deg": math.sqrt(statistics.fmean(r * r for r in rolls)) if rolls else math.nan,
