@@ -561,8 +561,10 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
         if not 1.0 <= args.rate <= 2000.0:
             raise UsageError("--rate must be in 1..2000 Hz")
-        if args.rt_priority is not None and not 1 <= args.rt_priority <= 99:
-            raise UsageError("--rt-priority must be 1..99")
+        from offboard.service.realtime import check_priority
+
+        if args.rt_priority is not None:
+            check_priority(args.rt_priority)
         res = bench_loop(args.rate, args.seconds, args.peer, rt_priority=args.rt_priority)
     elif args.what == "step":
         res = bench_step(args.params, samples=args.samples)

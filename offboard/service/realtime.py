@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 from offboard.errors import UsageError
 
-__all__ = ["MAX_PRIORITY", "Realtime", "apply_realtime", "parse_cpus"]
+__all__ = ["MAX_PRIORITY", "Realtime", "apply_realtime", "check_priority", "parse_cpus"]
 
 MAX_PRIORITY = 99  # Linux SCHED_FIFO: 1..99
 
@@ -32,6 +32,13 @@ class Realtime:
 
     priority: int | None = None
     cpus: frozenset[int] | None = None
+
+
+def check_priority(priority: int) -> int:
+    """``priority`` if it is a SCHED_FIFO priority (1..99), else UsageError."""
+    if not 1 <= priority <= MAX_PRIORITY:
+        raise UsageError(f"--rt-priority must be 1..{MAX_PRIORITY}, got {priority}")
+    return priority
 
 
 def parse_cpus(text: str) -> frozenset[int]:
@@ -58,8 +65,8 @@ def apply_realtime(rt: Realtime) -> list[str]:
 
     UsageError, before anything flies, if the system refuses (privilege) or the cores do not exist."""
     done: list[str] = []
-    if rt.priority is not None and not 1 <= rt.priority <= MAX_PRIORITY:  # checked before anything changes
-        raise UsageError(f"--rt-priority must be 1..{MAX_PRIORITY}, got {rt.priority}")
+    if rt.priority is not None:
+        check_priority(rt.priority)  # before anything changes
     if rt.cpus is not None:
         if not hasattr(os, "sched_setaffinity"):
             raise UsageError("--cpu: CPU affinity is not available on this system (Linux only)")
