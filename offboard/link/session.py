@@ -107,6 +107,8 @@ class AutopilotSession:
         self._attitude_listeners: list[AttitudeListener] = []
         self._close_lane: Callable[[], None] | None = None
         self._hb_task: asyncio.Task[None] | None = None
+        self.target_lost = 0  # frames of the target system the link never delivered (MAVLink sequence gaps)
+        self._target_seq: int | None = None
 
     # -- lifecycle ---------------------------------------------------------------------------
     async def open(self, *, heartbeats: bool = True) -> None:
@@ -213,6 +215,7 @@ class AutopilotSession:
         fields = attitude_fields(frame)
         if fields is None:
             return False
+        self._count_seq(frame[4])
         for fn in self._attitude_listeners:
             fn(fields)
         return True
@@ -320,12 +323,24 @@ class AutopilotSession:
             self.link.codec.mav.srcSystem = self.target[0]
         log.info("autopilot found: system %d component %d on %s", *self.target, self.link.url)
 
+    def _count_seq(self, seq: int) -> None:
+        """Count the target system's frames lost on the link from its sequence numbers. The sequence is the
+        sender's per link (PX4's per MAVLink instance, whatever component it writes as; ArduPilot's per
+        channel), so it is followed per system. A step back or a repeat (reordered, duplicated) is no loss."""
+        last = self._target_seq
+        missing = 0 if last is None else (seq - last - 1) & 0xFF
+        if missing < 128:
+            self.target_lost += missing
+            self._target_seq = seq
+
     def _on_message(self, link: Link, msg: MAVLinkMessage) -> None:
         mtype = msg.get_type()
         if self._discover and mtype == "HEARTBEAT" and is_autopilot(msg):
             self._adopt(msg)
         for fn in self._any_listeners.get(mtype, ()):
             fn(msg)
+        if msg.get_srcSystem() == self.target[0]:
+            self._count_seq(msg.get_seq())
         if (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
             return
         if mtype == "HEARTBEAT":

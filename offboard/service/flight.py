@@ -131,6 +131,7 @@ class FlightLoop:
         envelope: Envelope | None = None,
         standby: bool = True,
         on_trip: Trip | None = None,
+        link_losses: Callable[[], int] | None = None,
     ) -> None:
         self.setup = setup
         self.controller = controller
@@ -144,6 +145,8 @@ class FlightLoop:
         self._send_attitude_target = send_attitude_target  # (time_boot_ms, type_mask, q, rates, thrust): packed
         self._on_trip = on_trip
         self.clock = SampleClock(controller.ts_s)
+        self._link_losses = link_losses  # the link's count of the autopilot's frames lost (sequence gaps)
+        self._losses_seen = 0
         self.stats = FlightStats()
         self.in_control = False
         self.tripped: str | None = None
@@ -227,7 +230,11 @@ class FlightLoop:
         st = self.stats
         st.samples += 1
         t_ms = att[0]
-        kind = self.clock.classify(t_ms)  # the clock counts the kinds
+        lost = 0
+        if self._link_losses is not None:
+            n = self._link_losses()
+            lost, self._losses_seen = n - self._losses_seen, n
+        kind = self.clock.classify(t_ms, lost)  # the clock counts the kinds
         if kind in ("duplicate", "late"):
             st.ignored += 1
             return

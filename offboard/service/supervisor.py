@@ -376,6 +376,7 @@ class Supervisor:
             envelope=self.config.envelope,
             standby=self.spec.name == "px4",
             on_trip=self._on_trip,
+            link_losses=lambda: self.session.target_lost,
         )
 
     async def _measure_rate_and_carry_design(self) -> None:

@@ -16,9 +16,10 @@ counts messages to tell time. Per sample, :meth:`SampleClock.classify` says:
 * ``"reboot"``    time_boot_ms went back by more than ``reboot_jump_s`` (the autopilot rebooted)
                   or forward after a silence longer than ``stale_s``: reset, start over.
 
-The measured rate (:attr:`rate_hz`) is the mean gap over a sliding window of time_boot_ms — not the
-median gap (with PX4's 8/12 ms alternation the median may be 12 ms while the rate is 100 Hz), and not
-counting the gaps left by samples lost on the link (the rate streamed, not the rate received).
+The measured rate (:attr:`rate_hz`) is the mean gap of time_boot_ms over a sliding window, leaving out
+the gaps in which the link lost a frame (MAVLink sequence numbers): the rate streamed, not the rate
+received — and not a guess from gap lengths (PX4's 100 Hz is 4/8/12/16 ms gaps; dropping the long ones
+as "lost" read 140 Hz on the real stream).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class SampleClock:
         self,
         period_s: float,
         *,
-        gap_factor: float = 1.6,
+        gap_factor: float = 1.75,  # PX4's 100 Hz has 16 ms gaps: jitter, not a loss
         stale_s: float = 0.5,
         reboot_jump_s: float = 1.0,
         window: int = 1024,  # ≥ 1 s of samples up to 1 kHz
@@ -50,6 +51,9 @@ class SampleClock:
         self.stale_s = stale_s
         self.reboot_jump_s = reboot_jump_s
         self._times_ms: deque[int] = deque(maxlen=window)
+        self._clean_gaps_ms: deque[int] = deque(maxlen=window)  # gaps with no frame lost inside them
+        self._stream_ms: int | None = None
+        self._pending_lost = 0
         self.last_ms: int | None = None
         self.dt_s: float = 0.0
         self.counts: dict[SampleKind, int] = dict.fromkeys(
@@ -64,15 +68,33 @@ class SampleClock:
     def restart_window(self) -> None:
         """Measure the rate afresh (the stream was asked for another rate)."""
         self._times_ms.clear()
+        self._clean_gaps_ms.clear()
+        self._stream_ms = None
 
-    def classify(self, time_boot_ms: int) -> SampleKind:
-        """What the sample stamped ``time_boot_ms`` is; updates the clock for every new sample."""
+    def classify(self, time_boot_ms: int, lost: int = 0) -> SampleKind:
+        """What the sample stamped ``time_boot_ms`` is; updates the clock for every new sample.
+
+        ``lost``: how many frames of the autopilot's the link saw go missing (MAVLink sequence gaps) since
+        the last sample. A sample after a loss is a ``"gap"`` whatever its dt, and its gap is left out of
+        the rate (:attr:`rate_hz`)."""
         kind = self._kind(time_boot_ms)
+        lost += self._pending_lost  # losses told with a duplicate or late sample count for the next new one
+        self._pending_lost = 0
+        if lost > 0 and kind == "step":
+            kind = "gap"
         self.counts[kind] += 1
         if kind == "reboot":
             self._times_ms.clear()
+            self._clean_gaps_ms.clear()
+            self._stream_ms = None
         if kind in ("first", "step", "gap", "reboot", "early"):
             self._times_ms.append(time_boot_ms)  # the rate is that of the stream, early samples included
+            prev = self._stream_ms
+            if prev is not None and lost <= 0 and time_boot_ms > prev:
+                self._clean_gaps_ms.append(time_boot_ms - prev)
+            self._stream_ms = time_boot_ms
+        else:
+            self._pending_lost = lost
         if kind in ("first", "step", "gap", "reboot"):
             self.last_ms = time_boot_ms
         return kind
@@ -100,13 +122,19 @@ class SampleClock:
 
     @property
     def rate_hz(self) -> float | None:
-        """The rate the vehicle streams at (from time_boot_ms over the window), or None before two samples.
+        """The rate the vehicle streams at, from time_boot_ms over the window; None before two samples.
 
-        The mean gap, leaving out gaps of 1.5 median gaps or more: those are samples lost on the link, and
-        counting them would report the rate *received* (81 Hz for a 100 Hz stream through 20 % loss) and
-        carry the design to a period the vehicle does not sample at. PX4's 8/12 ms alternation keeps both
-        halves (median 10 ms): 100 Hz.
+        The mean of the gaps with no frame lost inside them (the link's MAVLink sequence numbers say which:
+        ``classify(..., lost=)``): the rate *streamed*. Neither the rate received (a 100 Hz stream through 20 %
+        loss arrives at 81 Hz, and the design would be carried to a period the vehicle does not sample at) nor
+        a guess from gap lengths: on PX4's grid a long gap is no evidence of a loss — PX4 delivers 100 Hz as
+        4/8/12/16 ms gaps and 200 Hz as 4/8 ms (notes.md §2). The estimator before this one dropped gaps of
+        1.5 median gaps or more as "lost" and read PX4 SIH's real 99.9 Hz as 139-145 Hz. When every gap of
+        the window held a loss, the old guess is all there is: the mean of the gaps under 1.5 medians.
         """
+        clean = self._clean_gaps_ms
+        if clean:
+            return 1000.0 * len(clean) / sum(clean)
         t = self._times_ms
         if len(t) < 2 or t[-1] <= t[0]:
             return None
@@ -116,7 +144,6 @@ class SampleClock:
         cut = 1.5 * statistics.median(gaps)
         kept = [g for g in gaps if g < cut] or gaps
         return 1000.0 * len(kept) / sum(kept)
-
     @property
     def window_s(self) -> float:
         t = self._times_ms

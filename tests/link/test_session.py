@@ -77,3 +77,25 @@ async def test_attitude_fields_take_the_fast_lane_and_message_listeners_still_se
         n1, f1 = len(msgs), len(fields)
         await asyncio.sleep(0.3)
         assert s.link.lane_frames == 0 and len(msgs) > n1 + 30 and len(fields) == f1
+
+
+async def test_frames_lost_on_the_link_are_counted_from_sequence_numbers(start_bridge: Callable[..., Bridge]) -> None:
+    """The rate estimate and the NDO's gap handling learn of a lost sample from the autopilot's MAVLink sequence
+    numbers (a long gap on PX4's 4 ms grid is no evidence of one): the count is what a relay really dropped."""
+    from tests.conftest import UdpRelay
+
+    relay = UdpRelay(loss=0.1, dup=0.05, seed=99)
+    try:
+        start_bridge(connect_urls=[f"udpout:127.0.0.1:{relay.bridge_port}"])
+        async with AutopilotSession(f"udpin:127.0.0.1:{relay.service_port}") as s:
+            await s.wait_heartbeat(15.0)
+            seen: list[int] = []
+            s.subscribe_attitude(lambda f: seen.append(f[0]))
+            await s.command_ok(M.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 10_000)
+            await asyncio.sleep(3.0)
+            # the relay drops at random among everything the bridge sends, most of it from the target
+            dropped = relay.counts["dropped"]
+            assert len(seen) > 150 and dropped > 10
+            assert 0.8 * dropped <= s.target_lost <= dropped + 1
+    finally:
+        relay.close()

@@ -5,6 +5,7 @@ Every answer is decoded back from MAVLink bytes and must be finite and inside it
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -232,16 +233,87 @@ def test_sample_clock_rate_is_the_stream_mean_not_the_median_gap() -> None:
 @settings(max_examples=100, deadline=None)
 @given(loss=st.floats(0.0, 0.35), seed=st.integers(0, 2**16), px4=st.booleans())
 def test_sample_clock_rate_is_the_streamed_rate_through_a_lossy_link(loss: float, seed: int, px4: bool) -> None:
-    """A 100 Hz stream (even, or PX4's 8/12 ms) with up to 35 % of its samples lost: the rate streamed, within
-    2 % — not the rate received, which the design would otherwise be carried to."""
+    """A 100 Hz stream (even, or PX4's 8/12 ms) with up to 35 % of its samples lost, the losses told as the link
+    sees them (sequence gaps): the rate streamed, within 2 % — not the rate received, which the design would
+    otherwise be carried to."""
     import random
 
     rng = random.Random(seed)
     clock = SampleClock(0.01)
-    t = 0
+    t, lost = 0, 0
     for k in range(1024):
         if rng.random() >= loss or k == 0:
-            clock.classify(t)
+            clock.classify(t, lost)
+            lost = 0
+        else:
+            lost += 1
         t += (8 if k % 2 else 12) if px4 else 10
     rate = clock.rate_hz
     assert rate is not None and rate == pytest.approx(100.0, rel=0.02)
+
+
+def _px4_stream_ms(n: int, interval_ms: int, seed: int) -> list[int]:
+    """time_boot_ms of an ATTITUDE stream as PX4's MavlinkStream::update schedules it: the main loop wakes on
+    a 4 ms grid (sometimes a tick late), sends when the interval is due (less 0.3 loop delays), and advances
+    its schedule by exactly one interval unless it fell 1.5 intervals behind."""
+    import random
+
+    rng = random.Random(seed)
+    out: list[int] = []
+    t, last_sent = 0, -interval_ms
+    while len(out) < n:
+        t += 4 * (2 if rng.random() < 0.15 else 1)
+        dt = t - last_sent
+        if dt > interval_ms - 0.3 * 4:
+            out.append(t)
+            last_sent = last_sent + interval_ms if 1.5 * interval_ms > dt else t
+    return out
+
+
+@pytest.mark.parametrize("interval_ms", [20, 10, 4])
+def test_sample_clock_reads_px4s_4ms_grid_within_1_percent(interval_ms: int) -> None:
+    """PX4 delivers 100 Hz as 4/8/12/16 ms gaps on its 4 ms grid (notes.md §2); the estimator that dropped
+    gaps over 1.5 medians read it as 139-145 Hz. The rate streamed is the span over the samples."""
+    times = _px4_stream_ms(1024, interval_ms, seed=interval_ms)
+    gaps = {b - a for a, b in itertools.pairwise(times)}
+    if interval_ms == 10:
+        assert {8, 12, 16} <= gaps  # the emulation does spread it over the grid
+    truth = 1000.0 * (len(times) - 1) / (times[-1] - times[0])
+    clock = SampleClock(1.0 / truth)  # the design carried to the rate measured, as the service does
+    for t in times:
+        clock.classify(t)
+    assert clock.rate_hz == pytest.approx(truth, rel=0.01)
+    assert clock.counts["gap"] == 0  # jitter is not a lost sample
+
+
+@settings(max_examples=50, deadline=None)
+@given(loss=st.floats(0.0, 0.35), seed=st.integers(0, 2**16), interval_ms=st.sampled_from([4, 10, 20]))
+def test_sample_clock_px4_jitter_and_loss_together(loss: float, seed: int, interval_ms: int) -> None:
+    """PX4's jittered stream through a link that loses up to 35 % of it, each loss told as the link sees it (a
+    sequence gap, here on the sample itself; other messages lost between two samples count the same): within
+    3 % of the rate streamed (the clean gaps are a sample of the jitter: at 35 % loss ~40 % of them are left),
+    and every sample after a loss a gap for the NDO."""
+    import random
+
+    rng = random.Random(seed)
+    times = _px4_stream_ms(1024, interval_ms, seed)
+    truth = 1000.0 * (len(times) - 1) / (times[-1] - times[0])
+    clock = SampleClock(1.0 / truth)
+    lost, after_loss = 0, 0
+    for k, t in enumerate(times):
+        if k == 0 or rng.random() >= loss:
+            after_loss += lost > 0
+            clock.classify(t, lost)
+            lost = 0
+        else:
+            lost += 1
+    assert clock.rate_hz == pytest.approx(truth, rel=0.03)
+    assert clock.counts["gap"] >= after_loss
+
+
+def test_sample_clock_loss_told_with_a_duplicate_counts_for_the_next_sample() -> None:
+    clock = SampleClock(0.01)
+    for t, lost in [(0, 0), (10, 0), (10, 3), (50, 0), (60, 0)]:
+        clock.classify(t, lost)
+    assert clock.counts["gap"] == 1 and clock.counts["duplicate"] == 1
+    assert clock.rate_hz == pytest.approx(100.0)  # the 40 ms gap that held the losses is left out
