@@ -7,8 +7,9 @@ Semantics imitated (docs in shared/design/notes.md §2, checked against PX4/Ardu
 
 * PX4: OFFBOARD is refused (TEMPORARILY_REJECTED) unless a setpoint that counts as proof of life
   arrived within COM_OF_LOSS_T; in OFFBOARD, a stream gap longer than COM_OF_LOSS_T switches to
-  the COM_OBL_RC_ACT mode (default 1, Altitude: level hold), with a STATUSTEXT and
-  system_status CRITICAL until the next mode change.
+  the COM_OBL_RC_ACT mode, with a STATUSTEXT and system_status CRITICAL until the next mode change;
+  a stick-mode action (0-2, PX4's default 0 Position) has no RC to fly it here, and PX4 then takes
+  NAV_RCL_ACT's action instead (default 2, Return: PX4 SITL with every default entered AUTO.RTL).
 * ArduPilot: attitude targets are followed only in GUIDED / GUIDED_NOGPS; after GUID_TIMEOUT
   without a target the vehicle levels and holds climb rate 0, staying in the guided mode.
 * Arming is refused when the tilt exceeds SIM_ARM_TILT or the state is not finite; disarmed,
@@ -28,6 +29,7 @@ from offboard.link.flavours import (
     AP_GUID_OPTIONS_THRUST,
     PX4_LOSS_ACTIONS_WITHOUT_PILOT,
     PX4_OFFBOARD_LOSS_ACTIONS,
+    PX4_RCL_ACTIONS,
     Behaviour,
     FlavourSpec,
     Mode,
@@ -92,7 +94,6 @@ class Autopilot:
         self.mode: Mode = mode
         self.failsafe = False
         self.guided_levelled = False
-        self.no_fallback_since_s: float | None = None
         self.takeoff_alt_m: float | None = None
         self._landed_since_s: float | None = None
         self.setpoint = Setpoint()
@@ -403,20 +404,14 @@ class Autopilot:
         stale = now - self.setpoint.received_s > self.offboard_timeout_s
         if self.flavour.name == "px4":
             stale = now - self.last_proof_of_life_s > self.offboard_timeout_s
-            if not stale:
-                self.no_fallback_since_s = None
-            if stale and self.no_fallback_since_s is None:
+            if stale:
                 code = int(self.params["COM_OBL_RC_ACT"])
                 action = PX4_OFFBOARD_LOSS_ACTIONS.get(code, "POSCTL")
                 age = now - self.last_proof_of_life_s
                 if code not in PX4_LOSS_ACTIONS_WITHOUT_PILOT and action != "DISARM":
-                    # a stick mode with no RC to fly it: PX4 SITL was seen to keep flying the last
-                    # setpoint (notes.md §2); the bridge does the same, and says so once
-                    self.no_fallback_since_s = now
-                    self.events.append(
-                        Event(SEV_CRITICAL, f"Offboard lost ({age:.2f} s): no RC for COM_OBL_RC_ACT {code}")
-                    )
-                    return
+                    # a stick mode, and the simulated vehicle has no RC: PX4 takes NAV_RCL_ACT's action
+                    # (default Return), as PX4 SITL does with every default (notes.md §2)
+                    action = PX4_RCL_ACTIONS.get(int(self.params["NAV_RCL_ACT"]), "RTL")
                 self.counters.failsafes += 1
                 self.events.append(Event(SEV_CRITICAL, f"Failsafe activated: offboard signal lost ({age:.2f} s)"))
                 if action == "DISARM":

@@ -106,6 +106,11 @@ def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
                 "5 Hold, 6 Terminate, 7 Disarm; 0-2 need RC, which the simulated vehicle has not",
             ),
             ParamSpec("COM_RCL_EXCEPT", 0, 0, 31, "int32", "RC loss exceptions: bit 2 (4) = Offboard"),
+            ParamSpec(
+                "NAV_RCL_ACT", 2, 0, 6, "int32",
+                "RC loss action: 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm (0: none); also what a stick-mode "
+                "COM_OBL_RC_ACT becomes without RC",
+            ),
             ParamSpec("MPC_THR_HOVER", 0.5, 0.1, 0.8, description="hover thrust (normalized)"),
         ]
     else:

@@ -23,6 +23,7 @@ __all__ = [
     "AP_GUID_OPTIONS_THRUST",
     "PX4_LOSS_ACTIONS_WITHOUT_PILOT",
     "PX4_OFFBOARD_LOSS_ACTIONS",
+    "PX4_RCL_ACTIONS",
     "PX4_RCL_EXCEPT_OFFBOARD",
     "STICK_MODES",
     "Behaviour",
@@ -87,6 +88,11 @@ PX4_OFFBOARD_LOSS_ACTIONS = {
     7: "DISARM",
 }
 PX4_LOSS_ACTIONS_WITHOUT_PILOT = (3, 4, 5)  # RTL, Land, Hold: fly on without sticks
+# A stick-mode action (0-2) with no manual control: PX4 takes NAV_RCL_ACT's action instead (failsafe.cpp,
+# manualControlLossFallbackAction; gcs_connection_loss_failsafe_mode), and where that is none (0) the last
+# check, "the intended mode cannot run", gives Return. Seen on PX4 SITL with every default (NAV_RCL_ACT 2):
+# AUTO.RTL 1.05 s after the last setpoint.
+PX4_RCL_ACTIONS = {0: "RTL", 1: "LOITER", 2: "RTL", 3: "LAND", 4: "RTL", 5: "DISARM", 6: "DISARM"}
 PX4_RCL_EXCEPT_OFFBOARD = 4  # COM_RCL_EXCEPT bit 2: RC loss ignored in Offboard
 AP_GUID_OPTIONS_THRUST = 8  # GUID_OPTIONS bit 3: SET_ATTITUDE_TARGET thrust is thrust, not climb rate
 STICK_MODES = {"px4": ("POSCTL", "ALTCTL", "STABILIZED"), "ardupilot": ("LOITER", "ALT_HOLD", "STABILIZE")}

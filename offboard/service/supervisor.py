@@ -334,13 +334,16 @@ class Supervisor:
             wanted.append(("COM_OF_LOSS_T", loss_t, 1.0, "the offboard-loss failsafe must fire within 2 s"))
         if action not in PX4_LOSS_ACTIONS_WITHOUT_PILOT:
             wanted.append(
-                ("COM_OBL_RC_ACT", action, 5, "the offboard-loss action must fly without a pilot: 5 Hold "
-                 "(3 Return, 4 Land); 0-2 are stick modes, 6-7 stop the motors")
+                ("COM_OBL_RC_ACT", action, 5, "the offboard-loss action must hold where the vehicle is without a "
+                 "pilot: 5 Hold (3 Return, 4 Land also fly alone); 0-2 are stick modes — with RC they hand the "
+                 "sticks to the pilot, without RC PX4 takes NAV_RCL_ACT's action (default Return); 6-7 stop the "
+                 "motors")
             )
         if not rcl & PX4_RCL_EXCEPT_OFFBOARD:
             wanted.append(
                 ("COM_RCL_EXCEPT", rcl, rcl | PX4_RCL_EXCEPT_OFFBOARD,
-                 "bit 2 (Offboard) must be set, or without RC the offboard-loss failsafe may never fire")
+                 "bit 2 (Offboard) must be set, or losing RC takes the vehicle out of OFFBOARD to NAV_RCL_ACT's "
+                 "action: the offboard-loss failsafe is the one that watches this service")
             )
         if not wanted:
             log.info(

@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import pytest
 from pymavlink import mavutil
 
 from .conftest import Bridge, command, gcs, recv, set_param, set_px4_int_param
@@ -113,19 +114,28 @@ def test_ardupilot_levels_after_guid_timeout(start_bridge: Callable[..., Bridge]
     assert mavutil.mode_string_v10(hb) == "GUIDED"  # ArduPilot stays in Guided
 
 
-def test_px4_default_loss_action_needs_rc_and_never_fires(start_bridge: Callable[..., Bridge]) -> None:
-    """PX4's default COM_OBL_RC_ACT = 0 (Position) needs sticks: as seen on PX4 SITL without RC, the vehicle
-    stays in OFFBOARD flying its last setpoint — which is why `offboard run` refuses that configuration."""
+@pytest.mark.parametrize(("nav_rcl_act", "mode"), [(None, "RTL"), (1, "LOITER"), (3, "LAND")])
+def test_px4_default_loss_action_without_rc_takes_the_rc_loss_action(
+    start_bridge: Callable[..., Bridge], nav_rcl_act: int | None, mode: str
+) -> None:
+    """PX4's default COM_OBL_RC_ACT = 0 (Position) is a stick mode; without RC PX4 takes NAV_RCL_ACT's action
+    instead (failsafe.cpp). Real PX4 SITL with every default (NAV_RCL_ACT = 2) left OFFBOARD for AUTO.RTL
+    1.05 s after the last setpoint (notes.md §2); an earlier bridge stayed in OFFBOARD, which was wrong."""
     b = start_bridge("--flavour", "px4", "--lockstep")
     m = gcs(b.port)
+    if nav_rcl_act is not None:
+        set_px4_int_param(m, "NAV_RCL_ACT", nav_rcl_act)
     assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
     for _ in range(50):
         m.mav.set_attitude_target_send(0, 1, 1, 0, (1, 0, 0, 0), 0, 0, 0, 0.5)
         assert recv(m, "ATTITUDE", 2.0) is not None
     assert command(m, M.MAV_CMD_DO_SET_MODE, 1, 6, 0) == 0
     drain(m)
-    lockstep_step(m, 1500)
-    st = recv(m, "STATUSTEXT", 2.0, lambda s: "Offboard lost" in s.text)
-    assert st is not None and "no RC for COM_OBL_RC_ACT 0" in st.text
+    lockstep_step(m, 900)  # 0.9 s of silence: not yet
     hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.get_srcComponent() == 1)
     assert mavutil.mode_string_v10(hb) == "OFFBOARD"
+    lockstep_step(m, 300)
+    st = recv(m, "STATUSTEXT", 2.0, lambda s: "Failsafe activated" in s.text)
+    assert st is not None
+    hb = recv(m, "HEARTBEAT", 3.0, lambda h: h.get_srcComponent() == 1 and mavutil.mode_string_v10(h) != "OFFBOARD")
+    assert hb is not None and mavutil.mode_string_v10(hb) == mode
