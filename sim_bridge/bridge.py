@@ -4,7 +4,9 @@ One :class:`SimBridge` owns the :class:`~sim_bridge.autopilot.Autopilot` (the em
 controller around the nonlinear plant) and every ``--connect`` link. Data flow per plant step:
 failsafe supervision → inner loops → RK4 → due telemetry streams. Received messages are routed
 like an autopilot does (ArduPilot's MAVLink routing / PX4's MAV_x_FORWARD): anything not
-addressed to the plant alone is forwarded, as raw bytes, to the other links.
+addressed to the plant alone is forwarded, as raw bytes, to the other links — on the PX4 flavour
+through PX4's small per-link buffer, one message per 4 ms (:mod:`sim_bridge.forwarding`), so what
+PX4's forwarding loses the bridge loses too.
 
 Clocks: in real-time mode the plant steps at SIM_TS against ``loop.time()`` and catches up
 after a stall (overruns are counted and reported); in lockstep it advances SIM_LOCKSTEP_DT per
@@ -40,6 +42,7 @@ from offboard.link.throttle import Throttle
 from offboard.link.transport import Link, parse_url
 from sim_bridge import telemetry
 from sim_bridge.autopilot import ACCEPTED, DENIED, FORCE_ARM_MAGIC, Autopilot
+from sim_bridge.forwarding import PX4_FORWARD_INTERVAL_S, ForwardBuffer
 from sim_bridge.sim_params import build_param_table
 
 __all__ = ["BridgeConfig", "SimBridge"]
@@ -123,6 +126,10 @@ class SimBridge:
         self.overruns = 0
         self.overrun_steps = 0
         self.forwarded = 0
+        # PX4 forwards through a small buffer per outgoing link, one message per main-loop iteration
+        self._forward_buffers: dict[int, ForwardBuffer] = (
+            {lk.index: ForwardBuffer() for lk in self.links} if self.flavour.name == "px4" else {}
+        )
         self._warned: dict[str, float] = {}
         self._refusals = Throttle(per_s=2.0)
         self._lockstep_last_step_wall = 0.0
@@ -172,6 +179,8 @@ class SimBridge:
         await self.open()
         clock = self._lockstep_idle_loop() if self.config.lockstep else self._realtime_loop()
         tasks = [asyncio.create_task(self._heartbeat_loop()), asyncio.create_task(clock)]
+        if self._forward_buffers:
+            tasks.append(asyncio.create_task(self._forwarding_loop()))
 
         def died(t: asyncio.Task[None]) -> None:
             if not t.cancelled() and t.exception() is not None:
@@ -226,6 +235,16 @@ class SimBridge:
             await asyncio.sleep(max(0.0, next_t - loop.time()))
             if ts != self.ts:  # SIM_TS changed: restart the schedule from here
                 t0, sim0 = loop.time(), self.now
+
+    async def _forwarding_loop(self) -> None:
+        """PX4: each link's main loop passes on one forwarded message per iteration (sim_bridge.forwarding)."""
+        while True:
+            await asyncio.sleep(PX4_FORWARD_INTERVAL_S)
+            for lk in self.links:
+                frame = self._forward_buffers[lk.index].pop()
+                if frame is not None:
+                    lk.send_bytes(frame)
+                    self.forwarded += 1
 
     def _step_once(self) -> None:
         self.ap.step(self.ts, self.now)
@@ -317,7 +336,12 @@ class SimBridge:
             known = {lk for (s, c), lk in self.routes.items() if s == tsys and (not tcomp or c == tcomp)}
             targets = known if known else self.links
         for lk in targets:
-            if lk is not origin:
+            if lk is origin:
+                continue
+            fb = self._forward_buffers.get(lk.index)
+            if fb is not None:
+                fb.push(buf, int(msg.get_header().mlen))
+            else:
                 lk.send_bytes(buf)
                 self.forwarded += 1
 
@@ -530,6 +554,7 @@ class SimBridge:
             "overruns": self.overruns,
             "overrun_steps": self.overrun_steps,
             "forwarded": self.forwarded,
+            "forward_dropped": sum(fb.dropped for fb in self._forward_buffers.values()),
             "parse_errors": sum(lk.parse_errors for lk in self.links),
             "signing_refused": sum(lk.signing_refused for lk in self.links),
             "sysid_refused": sum(lk.sysid_refused for lk in self.links),

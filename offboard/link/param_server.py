@@ -2,8 +2,9 @@
 
 Wire facts followed (shared/design/notes.md §2, the MAVLink parameter protocol):
 
-* PARAM_REQUEST_LIST streams every parameter as PARAM_VALUE with ``param_count`` / ``param_index``;
-  the set of names and their order never change while we run;
+* PARAM_REQUEST_LIST streams every parameter as PARAM_VALUE with ``param_count`` / ``param_index``,
+  paced to what an autopilot's routing carries (:data:`LIST_INTERVAL_S`); the set of names and their
+  order never change while we run;
 * PARAM_REQUEST_READ by name (``param_index`` = −1) or by index;
 * every PARAM_SET is answered by a PARAM_VALUE — the new value, or the *unchanged* one when refused,
   with a STATUSTEXT that says why; a retried set of the value already held is answered the same way
@@ -33,6 +34,13 @@ log = logging.getLogger(__name__)
 
 Send = Callable[[MAVLinkMessage], None]
 STATUSTEXT_LEN = 50
+# A PARAM_REQUEST_LIST is answered one PARAM_VALUE per 10 ms (36 parameters in 0.36 s). The ground station
+# is usually behind the autopilot's routing, not on our link: PX4 forwards through a 583-byte buffer per link
+# and passes on one message per main-loop iteration (~4 ms on SITL; sim_bridge/forwarding.py), shared with our
+# heartbeats and telemetry — bursts of 10 every 5 ms got 18 of 36 through real PX4. ArduPilot forwards when
+# the other channel has room. 100 a second is well inside both; anything lost is re-read by index (QGC and
+# MAVProxy do).
+LIST_INTERVAL_S = 0.01
 
 
 @dataclass(slots=True)
@@ -57,6 +65,7 @@ class ParamServer:
         self._list_task: asyncio.Task[None] | None = None
         self.after_refusal: Callable[[], None] | None = None  # e.g. re-announce values restored
         self._refusals = Throttle(per_s=5.0)  # STATUSTEXT / log lines about refused or unknown parameters
+        self.list_interval_s = LIST_INTERVAL_S
 
     # -- what arrives -------------------------------------------------------------------------
     def _for_us(self, msg: MAVLinkMessage, *, broadcast_ok: bool) -> bool:
@@ -74,10 +83,9 @@ class ParamServer:
         self._list_task = asyncio.get_running_loop().create_task(self._stream_all())
 
     async def _stream_all(self) -> None:
-        for i, name in enumerate(self.table.names):
+        for name in self.table.names:
             self._send(self.table.param_value_msg(name))
-            if i % 10 == 9:
-                await asyncio.sleep(0.005)  # paced: a burst must not overflow a receiver's socket buffer
+            await asyncio.sleep(self.list_interval_s)
 
     def on_request_read(self, msg: MAVLinkMessage) -> None:
         if not self._for_us(msg, broadcast_ok=False):

@@ -156,7 +156,7 @@ def test_invalid_and_destabilizing_sets_are_refused_with_the_unchanged_value_and
     assert s.proc.poll() is None
 
 
-def d_hat_after_a_push(v: Vehicle, seconds: float = 0.4) -> float:
+def d_hat_after_a_push(v: Vehicle, seconds: float = 0.4, hz: float = 25.0) -> float:
     """Mean DHAT_R (NAMED_VALUE_FLOAT) over ``seconds`` after a 2 rad/s² roll push starts on the bridge."""
     v.gcs.target_component = 1
     for name, value in (("SIM_DIST_UNIT", 1), ("SIM_DIST_AXES", 1), ("SIM_DIST_AMP", 2.0)):
@@ -174,7 +174,7 @@ def d_hat_after_a_push(v: Vehicle, seconds: float = 0.4) -> float:
             values.append(float(m.value))
     v.gcs.param_set_send("SIM_DIST_TYPE", 0)
     v.gcs.target_component = COMPID
-    assert len(values) >= 0.5 * seconds * 50
+    assert len(values) >= 0.5 * seconds * hz
     return sum(values) / len(values)
 
 
@@ -183,7 +183,9 @@ def test_an_ndo_gain_set_mid_flight_changes_how_fast_the_estimate_converges(
 ) -> None:
     """L = 0.01 per sample at 100 Hz is a 1 s observer, L = 0.3 a 28 ms one: in the first 0.4 s of a push the
     fast one's d-hat is several times the slow one's."""
-    v, s = fly(vehicle, service, "--telemetry-hz", "50", "--tune-state", str(tmp_path / "state.toml"))
+    # 25 Hz: seven messages a tick (the array and six NAMED_VALUE_FLOAT) must fit PX4's forwarding, which passes
+    # on one message per 4 ms through a 583-byte buffer (sim_bridge/forwarding.py): 50 Hz would lose some
+    v, s = fly(vehicle, service, "--telemetry-hz", "25", "--tune-state", str(tmp_path / "state.toml"))
     assert set_param(v, "NDO_L", 0.01)[0] == pytest.approx(0.01)
     time.sleep(1.0)
     slow = d_hat_after_a_push(v)
@@ -264,3 +266,24 @@ def test_the_sample_rate_changes_only_out_of_control_and_carries_the_design(
     echoed, texts = set_param(v, "CTL_RATE_HZ", 100.0)
     assert echoed == pytest.approx(50.0, rel=1e-2)  # the rate measured, refused: unchanged
     assert any("while in control" in t for t in texts + statustexts(v, 0.3))
+
+
+def test_the_whole_list_arrives_through_px4s_forwarding_in_one_request(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    """One PARAM_REQUEST_LIST from the ground station on the PX4 bridge's other link: every PARAM_VALUE arrives
+    without a re-request. The bridge forwards as PX4 does (583-byte buffer per link, one message per 4 ms,
+    sim_bridge/forwarding.py); real PX4 delivered 18 of 36 of the server's old bursts of 10 every 5 ms."""
+    v, _ = fly(vehicle, service)
+    v.drain()
+    v.gcs.mav.param_request_list_send(1, COMPID)
+    got: dict[int, Any] = {}
+    count = None
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and (count is None or len(got) < count):
+        m = v.gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+        if m is not None and m.get_srcComponent() == COMPID:
+            got[int(m.param_index)] = m
+            count = int(m.param_count)
+    assert count is not None and count > 30
+    assert len(got) == count, f"{len(got)} of {count} through the forwarding"
