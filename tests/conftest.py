@@ -85,6 +85,7 @@ class UdpRelay:
         self.loss, self.dup, self.jitter_s, self.loss_up = loss, dup, jitter_s, loss_up
         self.rng = random.Random(seed)
         self.counts = {"dropped": 0, "duplicated": 0, "passed": 0, "from_service": 0, "to_service": 0}
+        self.block: set[int] = set()  # MAVLink 2 message ids withheld from the service (changeable at run time)
         self._queue: list[tuple[float, int, bytes]] = []
         self.to_service_log: list[tuple[float, bytes]] = []  # (monotonic time, datagram) passed to the service
         self._n = 0
@@ -112,6 +113,8 @@ class UdpRelay:
                     continue
                 if s is self.bridge_side:
                     self._bridge_addr = addr
+                    if self.block and len(data) > 10 and int.from_bytes(data[7:10], "little") in self.block:
+                        continue
                     if self.rng.random() < self.loss:
                         self.counts["dropped"] += 1
                         continue

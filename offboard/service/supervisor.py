@@ -80,6 +80,9 @@ RATE_TOLERANCE = 0.05  # re-discretize when the measured rate is this far from t
 POSITION_RATE_HZ = 20.0
 
 
+POSITION_WAIT_S = 10.0  # how long a take-off waits for the first altitude estimate after arming
+
+
 def _result_name(result: int) -> str:
     """DENIED, TEMPORARILY_REJECTED, … (or "no answer")."""
     names = M.enums["MAV_RESULT"]
@@ -135,6 +138,7 @@ class Supervisor:
         self.spec: FlavourSpec | None = None
         self.loop: FlightLoop | None = None
         self.measured_rate_hz: float | None = None
+        self._positioned = False  # the vertical loop had an altitude estimate at the last look
         self._trip_event = asyncio.Event()
         self._trip_reason: str | None = None
         self._blocked = False  # after an automatic hand-back: wait for the pilot's next switch
@@ -405,8 +409,9 @@ class Supervisor:
         if abs(rate * loop.controller.ts_s - 1.0) > RATE_TOLERANCE:
             setup, ctl = self._build_setup(1.0 / rate, loop.vertical.hover_thrust)
             loop.replace_controller(setup, ctl)
-        if not loop.vertical.has_position((loop.clock.last_ms or 0) / 1000.0):
-            print("no LOCAL_POSITION_NED: no altitude hold; holding the hover thrust, tilt-compensated", flush=True)
+        self._positioned = loop.vertical.has_position((loop.clock.last_ms or 0) / 1000.0)
+        if not self._positioned:
+            print("no LOCAL_POSITION_NED yet: hover thrust, tilt-compensated, until one arrives", flush=True)
         ts, stated = loop.controller.ts_s, self.pset.design_spec.ts_s
         name = self.pset.name
         if abs(ts / stated - 1.0) > 1e-9:
@@ -606,9 +611,15 @@ class Supervisor:
         assert loop is not None
         await self._set_mode("GUIDED")
         await self._arm()
+        deadline = time.monotonic() + POSITION_WAIT_S  # its EKF may set the origin only now
+        while not math.isfinite(loop.vertical.altitude_m) and time.monotonic() < deadline:
+            await asyncio.sleep(0.1)
         ground = loop.vertical.altitude_m
         if not math.isfinite(ground):
-            raise TakeoffError("no LOCAL_POSITION_NED: ArduPilot's GUIDED take-off needs a position estimate")
+            raise TakeoffError(
+                f"no LOCAL_POSITION_NED within {POSITION_WAIT_S:g} s of arming: ArduPilot's GUIDED take-off needs a "
+                "position estimate"
+            )
         try:
             await s.command_ok(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, alt_m, timeout=1.0)
         except (CommandRejectedError, LinkTimeoutError) as exc:
@@ -657,6 +668,7 @@ class Supervisor:
                     reason = f"ATTITUDE stream stale for {age:.2f} s"
                 if reason is not None:
                     await self._hand_back(reason, automatic=True)
+            self._watch_position()
             if time.monotonic() >= next_status:
                 next_status += cfg.status_interval_s
                 self._status()
@@ -666,6 +678,21 @@ class Supervisor:
             if not ok:
                 raise HandBackError("no hold mode confirmed within the time left; the autopilot's own failsafe flies")
         return 0
+
+    def _watch_position(self) -> None:
+        """Say when the altitude estimate starts or stops: the vertical loop uses LOCAL_POSITION_NED whenever it
+        is there (ArduPilot sends none until its EKF has an origin, which may come after arming)."""
+        loop = self.loop
+        assert loop is not None
+        now = (loop.clock.last_ms or 0) / 1000.0
+        positioned = loop.vertical.has_position(now)
+        if positioned == self._positioned:
+            return
+        self._positioned = positioned
+        if positioned:
+            print(f"LOCAL_POSITION_NED arrived: altitude hold from {loop.vertical.altitude_m:.1f} m", flush=True)
+        else:
+            print("LOCAL_POSITION_NED stopped: hover thrust, tilt-compensated, until it is back", flush=True)
 
     async def _hand_back(self, reason: str, *, automatic: bool) -> bool:
         """Level setpoints while switching to a hold mode; True once HEARTBEAT confirms one."""

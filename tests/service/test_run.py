@@ -147,6 +147,29 @@ def test_a_stale_attitude_stream_hands_back(vehicle: Callable[..., Vehicle], ser
     assert code == 0, s.output
 
 
+def test_a_position_stream_that_starts_late_is_used_when_it_starts_and_its_loss_noticed(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    """ArduPilot sends no LOCAL_POSITION_NED until its EKF has an origin, which can come after we look: the
+    altitude hold must not be decided once, at start (it was: the whole flight then ran on hover thrust)."""
+    relay = UdpRelay(loss=0.0)
+    relay.block.add(32)  # LOCAL_POSITION_NED withheld from the service
+    try:
+        v = vehicle("--flavour", "px4", relay=relay)
+        s = service("--connect", v.url, "--engage", "--arm", "--configure")
+        s.wait_for(r"no LOCAL_POSITION_NED yet", 20)
+        s.wait_for(r"in control", 20)
+        relay.block.clear()
+        alt0 = float(s.wait_for(r"LOCAL_POSITION_NED arrived: altitude hold from (-?[\d.]+) m", 5).group(1))
+        assert alt0 == pytest.approx(v.altitude_m(), abs=0.3)
+        relay.block.add(32)
+        s.wait_for(r"LOCAL_POSITION_NED stopped", 5)
+        code, _ = s.stop(signal.SIGINT)
+        assert code == 0, s.output
+    finally:
+        relay.close()
+
+
 def _roll_deg(v: Vehicle, seconds: float) -> list[float]:
     return [math.degrees(m.roll) for m in v.attitudes(seconds) if m.get_type() == "ATTITUDE"]
 
