@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import Any
 
 from offboard.campaign.config import Campaign, RunSpec
-from offboard.campaign.run import METRICS, TIMING_COLUMNS, compute_batch
+from offboard.campaign.metrics import METRICS
+from offboard.campaign.run import TIMING_COLUMNS, compute_batch
 from offboard.errors import UsageError
 
 __all__ = ["Summary", "columns", "read_results", "run_campaign"]

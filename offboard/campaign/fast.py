@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from offboard.campaign.run import variant_metrics
+from offboard.campaign.metrics import variant_metrics
 from offboard.control.model import TorqueModel
 from offboard.control.params import ParamSet
 from offboard.experiments.runner import VARIANTS

@@ -14,13 +14,14 @@ from typing import Any
 import numpy as np
 
 from offboard.campaign.config import RunSpec
+from offboard.campaign.fast import group_key, run_batch, supported
+from offboard.campaign.metrics import variant_metrics
 from offboard.control.params import ParamSet, load_param_set
 from offboard.experiments.runner import run_variant
 from offboard.experiments.scenario import Scenario
 
-__all__ = ["METRICS", "compute_batch", "compute_run", "variant_metrics"]
+__all__ = ["TIMING_COLUMNS", "compute_batch", "compute_run"]
 
-METRICS = ("stable", "diverged", "peak_deg", "rms_deg", "growth", "saturated_fraction", "diverged_at_s")
 TIMING_COLUMNS = ("wall_s", "worker")
 
 
@@ -50,28 +51,6 @@ def _scenario(pset: ParamSet, spec: RunSpec) -> Scenario:
     if "initial_deg" in x:
         changes["initial_euler_rad"] = (math.radians(x["initial_deg"]),) * 3
     return Scenario.from_param_set(pset).with_overrides(**changes)
-
-
-def variant_metrics(
-    v: str, *, diverged_at_s: float | None, window_ok: bool, peak: float | None, rms: float | None,
-    first_quarter: float | None, last_quarter: float | None, saturated_fraction: float | None,
-    tolerance_deg: float | None,
-) -> dict[str, Any]:
-    """One variant's columns, defined once for the reference and the fast path: stable = not diverged,
-    a non-empty metric window and (with a tolerance) the peak within it; growth = the last quarter's peak
-    over the first's (> 1: still growing at the end); missing values are nulls, not NaN."""
-    within = tolerance_deg is None or (peak is not None and peak <= tolerance_deg)
-    growth = (last_quarter / first_quarter if window_ok and first_quarter and last_quarter is not None
-              else None)
-    return {
-        f"{v}_diverged": diverged_at_s is not None,
-        f"{v}_stable": window_ok and within,
-        f"{v}_peak_deg": peak if window_ok else None,
-        f"{v}_rms_deg": rms if window_ok else None,
-        f"{v}_growth": growth,
-        f"{v}_saturated_fraction": saturated_fraction,
-        f"{v}_diverged_at_s": diverged_at_s,
-    }
 
 
 def compute_run(spec: RunSpec) -> dict[str, Any]:
@@ -108,8 +87,6 @@ def compute_run(spec: RunSpec) -> dict[str, Any]:
 def compute_batch(specs: list[RunSpec], engine: str = "fast") -> list[dict[str, Any]]:
     """Rows of many runs: batched through the vectorized fast path where it covers them (one group of
     design, sampling time, length and disturbance shape at a time), else one by one on the reference."""
-    from offboard.campaign.fast import group_key, run_batch, supported
-
     if engine == "reference":
         return [compute_run(s) for s in specs]
     rows: dict[int, dict[str, Any]] = {}
