@@ -25,7 +25,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from offboard.cli import _positive_float, _positive_int  # the CLI's own checks: a bad value fails before the build
+from offboard.cli.common import positive_float, positive_int  # the CLI's own checks: a bad value fails before the build
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -94,10 +94,10 @@ def paired(ours: list[dict[str, Any]], peer: list[dict[str, Any]], q: str) -> di
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rate", type=_positive_int, default=1000)
-    ap.add_argument("--seconds", type=_positive_float, default=30.0)
-    ap.add_argument("--repeats", type=_positive_int, default=3)
-    ap.add_argument("--rt-priority", type=_positive_int, metavar="N",
+    ap.add_argument("--rate", type=positive_int, default=1000)
+    ap.add_argument("--seconds", type=positive_float, default=30.0)
+    ap.add_argument("--repeats", type=positive_int, default=3)
+    ap.add_argument("--rt-priority", type=positive_int, metavar="N",
                     help="every peer under SCHED_FIFO N (offboard bench loop --rt-priority)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()

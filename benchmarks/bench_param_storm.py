@@ -22,7 +22,7 @@ from typing import Any
 from bench_soak import latency_us, read_param, vehicle_with_gcs  # this directory: the same vehicle and ground station
 from pymavlink import mavutil
 
-from offboard.cli import _positive_float, _positive_int
+from offboard.cli.common import positive_float, positive_int
 from offboard.experiments.loop_bench import TimingRelay, process_usage
 
 PY = sys.executable
@@ -31,10 +31,10 @@ M = mavutil.mavlink
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--sets", type=_positive_int, default=10_000)
-    ap.add_argument("--per-s", type=_positive_float, default=100.0, help="PARAM_SETs a second")
-    ap.add_argument("--every", type=_positive_int, default=1000, help="resident memory every N sets")
-    ap.add_argument("--rate", type=_positive_float, default=1000.0, help="ATTITUDE rate flown, Hz")
+    ap.add_argument("--sets", type=positive_int, default=10_000)
+    ap.add_argument("--per-s", type=positive_float, default=100.0, help="PARAM_SETs a second")
+    ap.add_argument("--every", type=positive_int, default=1000, help="resident memory every N sets")
+    ap.add_argument("--rate", type=positive_float, default=1000.0, help="ATTITUDE rate flown, Hz")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
 

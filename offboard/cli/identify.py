@@ -1,0 +1,57 @@
+"""`offboard identify`: fly doublets one axis at a time, fit the autopilot's inner loop, write a parameter file."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from offboard.cli.common import Subparsers, positive_float
+from offboard.cli.vehicle import add_vehicle_args, go_realtime, parse_axes, run_config
+from offboard.errors import UsageError
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(sub: Subparsers) -> None:
+    ident = sub.add_parser(
+        "identify",
+        help="fly doublets one axis at a time, fit the autopilot's inner loop, write a parameter file for run",
+        description="With the vehicle airborne (--engage --arm --takeoff ALT, or attached when the pilot switches "
+        "to OFFBOARD / GUIDED_NOGPS), excite each axis with bounded doublets, hand back, fit first order + delay "
+        "(rates) or second order + delay (attitude), check the fit on data not used to fit, write the design.",
+    )
+    add_vehicle_args(ident)
+    ident.add_argument("--axes", default="roll,pitch,yaw", help="axes to identify, one after the other")
+    ident.add_argument("--amplitude", type=positive_float,
+                       help="doublet amplitude: deg/s (rates, default 10) or deg (attitude, default 3); small "
+                       "enough that the loop stays linear (the bundled vehicle saturates its 24 N near 14 deg/s)")
+    ident.add_argument("--out", type=Path, help="the parameter file to write (default identified-OUTPUT.toml)")
+    ident.add_argument("--min-vaf", type=positive_float, default=0.9,
+                       help="refuse a fit whose variance accounted for on the check doublets is below this")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from offboard.service.identify import IdentifyConfig, run_identification
+    from offboard.service.run import serve
+
+    pset, run_cfg = run_config(args)
+    if run_cfg.output not in ("rates", "attitude"):
+        raise UsageError("offboard identify flies --output rates or attitude (the loops under them)")
+    axes = tuple(("roll", "pitch", "yaw").index(a) for a in parse_axes(args.axes))
+    amp = args.amplitude if args.amplitude is not None else (10.0 if run_cfg.output == "rates" else 3.0)
+    if run_cfg.output == "attitude" and amp > math.degrees(pset.inner_loop.tilt_limit_rad):
+        raise UsageError(f"--amplitude {amp:g} deg exceeds the tilt limit")
+    if not 0.0 < args.min_vaf < 1.0:
+        raise UsageError("--min-vaf must be in (0, 1)")
+    cfg = IdentifyConfig(
+        run=replace(run_cfg, axes=(True, True, True), persist=False),
+        axes=axes,
+        amplitude=math.radians(amp),
+        out=args.out or Path(f"identified-{run_cfg.output}.toml"),
+        min_vaf=args.min_vaf,
+    )
+    go_realtime(args)
+    return run_identification(pset, cfg, serve)
