@@ -22,6 +22,8 @@ def add_parser(sub: Subparsers) -> None:
         "(rates) or second order + delay (attitude), check the fit on data not used to fit, write the design.",
     )
     add_vehicle_args(ident)
+    ident.add_argument("--tlog", type=Path, metavar="FILE",
+                       help="record every MAVLink frame sent and received (QGroundControl/MAVProxy .tlog format)")
     ident.add_argument("--axes", default="roll,pitch,yaw", help="axes to identify, one after the other")
     ident.add_argument("--amplitude", type=positive_float,
                        help="doublet amplitude: deg/s (rates, default 10) or deg (attitude, default 3); small "

@@ -41,6 +41,7 @@ from offboard.link.mavlink import (
 )
 from offboard.link.params import Flavour, decode_param_value, encode_param_value, param_id_str
 from offboard.link.security import LinkSecurity
+from offboard.link.sequence import SequenceGaps
 from offboard.link.transport import Link, parse_url
 
 __all__ = ["AutopilotSession", "CommandRejectedError", "LinkTimeoutError", "ParamRefusedError", "is_autopilot"]
@@ -107,8 +108,7 @@ class AutopilotSession:
         self._attitude_listeners: list[AttitudeListener] = []
         self._close_lane: Callable[[], None] | None = None
         self._hb_task: asyncio.Task[None] | None = None
-        self.target_lost = 0  # frames of the target system the link never delivered (MAVLink sequence gaps)
-        self._target_seq: int | None = None
+        self._target_seq = SequenceGaps()  # frames of the target system never delivered
 
     # -- lifecycle ---------------------------------------------------------------------------
     async def open(self, *, heartbeats: bool = True) -> None:
@@ -215,7 +215,7 @@ class AutopilotSession:
         fields = attitude_fields(frame)
         if fields is None:
             return False
-        self._count_seq(frame[4])
+        self._target_seq.feed(frame[4])
         for fn in self._attitude_listeners:
             fn(fields)
         return True
@@ -323,15 +323,10 @@ class AutopilotSession:
             self.link.codec.mav.srcSystem = self.target[0]
         log.info("autopilot found: system %d component %d on %s", *self.target, self.link.url)
 
-    def _count_seq(self, seq: int) -> None:
-        """Count the target system's frames lost on the link from its sequence numbers. The sequence is the
-        sender's per link (PX4's per MAVLink instance, whatever component it writes as; ArduPilot's per
-        channel), so it is followed per system. A step back or a repeat (reordered, duplicated) is no loss."""
-        last = self._target_seq
-        missing = 0 if last is None else (seq - last - 1) & 0xFF
-        if missing < 128:
-            self.target_lost += missing
-            self._target_seq = seq
+    @property
+    def target_lost(self) -> int:
+        """Frames of the target system numbered but never received (MAVLink sequence gaps, per system)."""
+        return self._target_seq.missing
 
     def _on_message(self, link: Link, msg: MAVLinkMessage) -> None:
         mtype = msg.get_type()
@@ -340,7 +335,7 @@ class AutopilotSession:
         for fn in self._any_listeners.get(mtype, ()):
             fn(msg)
         if msg.get_srcSystem() == self.target[0]:
-            self._count_seq(msg.get_seq())
+            self._target_seq.feed(msg.get_seq())
         if (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
             return
         if mtype == "HEARTBEAT":

@@ -17,9 +17,9 @@ counts messages to tell time. Per sample, :meth:`SampleClock.classify` says:
                   or forward after a silence longer than ``stale_s``: reset, start over.
 
 The measured rate (:attr:`rate_hz`) is the mean gap of time_boot_ms over a sliding window, leaving out
-the gaps in which the link lost a frame (MAVLink sequence numbers): the rate streamed, not the rate
-received — and not a guess from gap lengths (PX4's 100 Hz is 4/8/12/16 ms gaps; dropping the long ones
-as "lost" read 140 Hz on the real stream).
+the gaps that held a lost sample (a MAVLink sequence gap inside a gap of over 1.75 periods): the rate
+streamed, not the rate received — and not a guess from gap lengths alone (PX4's 100 Hz is 4/8/12/16 ms
+gaps; dropping the long ones as "lost" read 140 Hz on the real stream).
 """
 
 from __future__ import annotations
@@ -51,7 +51,7 @@ class SampleClock:
         self.stale_s = stale_s
         self.reboot_jump_s = reboot_jump_s
         self._times_ms: deque[int] = deque(maxlen=window)
-        self._clean_gaps_ms: deque[int] = deque(maxlen=window)  # gaps with no frame lost inside them
+        self._gaps_ms: deque[int] = deque(maxlen=window)  # between stream samples; < 0: a frame lost inside
         self._stream_ms: int | None = None
         self._pending_lost = 0
         self.last_ms: int | None = None
@@ -68,30 +68,30 @@ class SampleClock:
     def restart_window(self) -> None:
         """Measure the rate afresh (the stream was asked for another rate)."""
         self._times_ms.clear()
-        self._clean_gaps_ms.clear()
+        self._gaps_ms.clear()
         self._stream_ms = None
 
     def classify(self, time_boot_ms: int, lost: int = 0) -> SampleKind:
         """What the sample stamped ``time_boot_ms`` is; updates the clock for every new sample.
 
-        ``lost``: how many frames of the autopilot's the link saw go missing (MAVLink sequence gaps) since
-        the last sample. A sample after a loss is a ``"gap"`` whatever its dt, and its gap is left out of
-        the rate (:attr:`rate_hz`)."""
+        ``lost``: how many of the autopilot's frames went missing since the last sample (MAVLink sequence
+        gaps, as the link counts them); only the rate estimate uses it (:attr:`rate_hz`). It is no proof that
+        a *sample* was lost: PX4 SITL leaves sequence gaps before ~3.5 % of its frames with nothing lost on
+        the wire (it numbers frames it then does not send), so the kind is decided from dt alone."""
         kind = self._kind(time_boot_ms)
         lost += self._pending_lost  # losses told with a duplicate or late sample count for the next new one
         self._pending_lost = 0
-        if lost > 0 and kind == "step":
-            kind = "gap"
         self.counts[kind] += 1
         if kind == "reboot":
             self._times_ms.clear()
-            self._clean_gaps_ms.clear()
+            self._gaps_ms.clear()
             self._stream_ms = None
         if kind in ("first", "step", "gap", "reboot", "early"):
             self._times_ms.append(time_boot_ms)  # the rate is that of the stream, early samples included
             prev = self._stream_ms
-            if prev is not None and lost <= 0 and time_boot_ms > prev:
-                self._clean_gaps_ms.append(time_boot_ms - prev)
+            if prev is not None and time_boot_ms > prev:
+                gap = time_boot_ms - prev
+                self._gaps_ms.append(-gap if lost > 0 else gap)  # negative: a frame was lost inside it
             self._stream_ms = time_boot_ms
         else:
             self._pending_lost = lost
@@ -124,25 +124,22 @@ class SampleClock:
     def rate_hz(self) -> float | None:
         """The rate the vehicle streams at, from time_boot_ms over the window; None before two samples.
 
-        The mean of the gaps with no frame lost inside them (the link's MAVLink sequence numbers say which:
-        ``classify(..., lost=)``): the rate *streamed*. Neither the rate received (a 100 Hz stream through 20 %
-        loss arrives at 81 Hz, and the design would be carried to a period the vehicle does not sample at) nor
-        a guess from gap lengths: on PX4's grid a long gap is no evidence of a loss — PX4 delivers 100 Hz as
-        4/8/12/16 ms gaps and 200 Hz as 4/8 ms (notes.md §2). The estimator before this one dropped gaps of
-        1.5 median gaps or more as "lost" and read PX4 SIH's real 99.9 Hz as 139-145 Hz. When every gap of
-        the window held a loss, the old guess is all there is: the mean of the gaps under 1.5 medians.
+        The mean gap, leaving out the gaps that held a lost sample: those with a frame lost inside them (the
+        link's sequence numbers, ``classify(..., lost=)``) *and* longer than 1.75 periods. The rate streamed,
+        not the rate received (a 100 Hz stream through 20 % loss arrives at 81 Hz, and the design would be
+        carried to a period the vehicle does not sample at). Neither test alone will do: on PX4's 4 ms grid
+        a long gap is jitter (100 Hz arrives as 4/8/12/16 ms gaps, 200 Hz as 4/8 ms: notes.md §2) — the
+        estimator that dropped gaps over 1.5 medians read PX4 SIH's real 99.9 Hz as 139-145 Hz — and PX4
+        SITL leaves sequence gaps with nothing lost, more often inside long gaps (dropping every gap with one
+        read 102 Hz for 100.0). The period the 1.75 is taken of is the mean of the gaps with no sequence gap.
         """
-        clean = self._clean_gaps_ms
-        if clean:
-            return 1000.0 * len(clean) / sum(clean)
-        t = self._times_ms
-        if len(t) < 2 or t[-1] <= t[0]:
-            return None
-        gaps = [b - a for a, b in zip(t, list(t)[1:], strict=False) if b > a]
+        gaps = self._gaps_ms
         if not gaps:
             return None
-        cut = 1.5 * statistics.median(gaps)
-        kept = [g for g in gaps if g < cut] or gaps
+        clean = [g for g in gaps if g > 0]
+        period = sum(clean) / len(clean) if clean else statistics.median(-g for g in gaps)
+        cut = 1.75 * period
+        kept = [abs(g) for g in gaps if g > 0 or -g < cut]
         return 1000.0 * len(kept) / sum(kept)
     @property
     def window_s(self) -> float:

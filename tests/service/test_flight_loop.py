@@ -287,28 +287,28 @@ def test_sample_clock_reads_px4s_4ms_grid_within_1_percent(interval_ms: int) -> 
 
 
 @settings(max_examples=50, deadline=None)
-@given(loss=st.floats(0.0, 0.35), seed=st.integers(0, 2**16), interval_ms=st.sampled_from([4, 10, 20]))
+@given(loss=st.floats(0.0, 0.35), seed=st.integers(0, 2**16), interval_ms=st.sampled_from([10, 20]))
 def test_sample_clock_px4_jitter_and_loss_together(loss: float, seed: int, interval_ms: int) -> None:
     """PX4's jittered stream through a link that loses up to 35 % of it, each loss told as the link sees it (a
     sequence gap, here on the sample itself; other messages lost between two samples count the same): within
-    3 % of the rate streamed (the clean gaps are a sample of the jitter: at 35 % loss ~40 % of them are left),
-    and every sample after a loss a gap for the NDO."""
+    3 % of the rate streamed (the gaps kept are a sample of the jitter: at 35 % loss ~40 % of them are left).
+    Not at 200 Hz: there PX4's own gaps are 4 and 8 ms, and one 4 ms period lost between two 4 ms samples looks
+    exactly like one of them — undecidable from the stream, so the estimate keeps it (reads low under heavy
+    loss) rather than read PX4's loss-free 197 Hz high."""
     import random
 
     rng = random.Random(seed)
     times = _px4_stream_ms(1024, interval_ms, seed)
     truth = 1000.0 * (len(times) - 1) / (times[-1] - times[0])
     clock = SampleClock(1.0 / truth)
-    lost, after_loss = 0, 0
+    lost = 0
     for k, t in enumerate(times):
         if k == 0 or rng.random() >= loss:
-            after_loss += lost > 0
             clock.classify(t, lost)
             lost = 0
         else:
             lost += 1
     assert clock.rate_hz == pytest.approx(truth, rel=0.03)
-    assert clock.counts["gap"] >= after_loss
 
 
 def test_sample_clock_loss_told_with_a_duplicate_counts_for_the_next_sample() -> None:
@@ -317,3 +317,18 @@ def test_sample_clock_loss_told_with_a_duplicate_counts_for_the_next_sample() ->
         clock.classify(t, lost)
     assert clock.counts["gap"] == 1 and clock.counts["duplicate"] == 1
     assert clock.rate_hz == pytest.approx(100.0)  # the 40 ms gap that held the losses is left out
+
+
+def test_sample_clock_a_sequence_gap_inside_a_short_gap_is_no_lost_sample() -> None:
+    """PX4 SITL numbers ~3.5 % of its frames and does not send them: a sequence gap inside an ordinary gap (here
+    PX4's 16 ms at 100 Hz) is kept in the rate — leaving them all out read PX4's 100.0 Hz as 102 Hz."""
+    clock = SampleClock(0.01)
+    gaps = [8, 12] * 10 + [16, 4]
+    lost = {3: 1, 20: 2, 21: 1}  # on a 12, on the 16 and on the 4 ms gap after it
+    t = 0
+    clock.classify(t)
+    for k, g in enumerate(gaps):
+        t += g
+        clock.classify(t, lost.get(k, 0))
+    assert clock.rate_hz == pytest.approx(100.0)
+    assert clock.counts["gap"] == 0
