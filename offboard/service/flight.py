@@ -283,7 +283,7 @@ class FlightLoop:
                 self._on_ground_below_m = None
         if self._needs_reset or self._engage_ms is None:
             self._engage(meas, t_ms, now_s)
-        if self._excitation is not None and kind != "early":
+        if self._excitation is not None:  # a function of time: an early sample gets its value too
             self._send_excitation(euler, body, now_s, t_ms)
             return
         elif kind == "early":

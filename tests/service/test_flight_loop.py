@@ -92,6 +92,20 @@ def test_duplicates_and_late_samples_are_not_answered_early_ones_are_without_ste
     assert len(sent) == 3 and loop.stats.controlled == 2
 
 
+def test_an_early_sample_during_identification_gets_the_excitation_not_the_laws_last_command() -> None:
+    """PX4 streams 100 Hz with 4 ms gaps among the 8/12/16 ms ones (8 % of them "early"): each must carry the
+    doublet's value. Answered with the law's last command, the excitation on real PX4 had holes in it."""
+    loop, sent = make_loop()
+    loop.take_control()
+    loop.on_attitude(attitude(1000, roll=0.1))
+    log: list = []
+    loop.excite(0, lambda s: 0.2 if s < 0.1 else None, log, lambda: None)
+    for t in (1010, 1014, 1022, 1034, 1038, 1046):  # PX4's 4/8/12 ms gaps
+        loop.on_attitude(attitude(t))
+    assert [round(m.body_roll_rate, 6) for m in sent[1:]] == [0.2] * 6
+    assert [row[0] for row in log] == [1010, 1014, 1022, 1034, 1038, 1046]
+
+
 def test_a_gap_does_not_feed_the_observer_a_one_period_prediction() -> None:
     loop, _ = make_loop()
     loop.take_control()
