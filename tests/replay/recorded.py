@@ -1,0 +1,78 @@
+"""Reading the real-SITL flights recorded with our own ``--tlog`` (tests/data/sitl/, see its README.md)."""
+
+from __future__ import annotations
+
+import lzma
+import math
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pymavlink import mavutil
+
+from offboard.link.sequence import SequenceGaps
+
+DATA = Path(__file__).resolve().parents[1] / "data" / "sitl"
+OURS = 191  # the service's component id
+
+
+def frames(name: str) -> Iterator[Any]:
+    """Every message of a recording, in order, each with ``_timestamp`` (s, Unix) as recorded."""
+    raw = lzma.decompress((DATA / f"{name}.tlog.xz").read_bytes())
+    path = DATA.parent / ".cache" / f"{name}.tlog"  # pymavlink reads files: the decompressed copy is cached
+    path.parent.mkdir(exist_ok=True)
+    if not path.exists() or path.stat().st_size != len(raw):
+        path.write_bytes(raw)
+    m = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    try:
+        while (msg := m.recv_match()) is not None:
+            if msg.get_type() != "BAD_DATA":
+                yield msg
+    finally:
+        m.close()
+
+
+@dataclass(frozen=True)
+class Stream:
+    """The autopilot's ATTITUDE stream: time_boot_ms and, before each sample, its frames lost (sequence gaps)."""
+
+    t_ms: list[int]
+    lost_before: list[int]
+
+    def rate_over_last(self, n: int) -> float:
+        """The rate streamed over the last ``n`` samples: their count over their span."""
+        w = self.t_ms[-n:]
+        return 1000.0 * (len(w) - 1) / (w[-1] - w[0])
+
+
+def attitude_stream(name: str, sysid: int = 1, compid: int = 1) -> Stream:
+    seq = SequenceGaps()
+    t: list[int] = []
+    lost: list[int] = []
+    seen = 0
+    for m in frames(name):
+        if m.get_srcSystem() != sysid or m.get_srcComponent() == OURS:
+            continue
+        seq.feed(m.get_seq())
+        if m.get_type() == "ATTITUDE" and m.get_srcComponent() == compid:
+            t.append(int(m.time_boot_ms))
+            lost.append(seq.missing - seen)
+            seen = seq.missing
+    return Stream(t, lost)
+
+
+def excitation_rows(name: str, axis: int) -> list[tuple[int, float, float]]:
+    """(time_boot_ms, body-rate setpoint we sent on ``axis``, the body rate the autopilot reported) for every
+    ATTITUDE answered with a rates setpoint — what `identify` logs live (service/flight.py, ExcitationLog)."""
+    field = ("body_roll_rate", "body_pitch_rate", "body_yaw_rate")[axis]
+    speed = ("rollspeed", "pitchspeed", "yawspeed")[axis]
+    measured: dict[int, float] = {}
+    sent: dict[int, float] = {}
+    for m in frames(name):  # (the answer is recorded before the sample it answers: joined by time_boot_ms)
+        kind = m.get_type()
+        if kind == "ATTITUDE" and m.get_srcComponent() == 1:
+            measured[int(m.time_boot_ms)] = float(getattr(m, speed))
+        elif kind == "SET_ATTITUDE_TARGET" and m.get_srcComponent() == OURS and m.type_mask & 128:
+            sent.setdefault(int(m.time_boot_ms), float(getattr(m, field)))
+    return [(t, u, measured[t]) for t, u in sorted(sent.items()) if t in measured]
