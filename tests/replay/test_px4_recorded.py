@@ -18,6 +18,7 @@ from pymavlink import mavutil
 
 from offboard.control.identify import fit_first_order
 from offboard.link.flavours import PX4_OFFBOARD_LOSS_ACTIONS, PX4_RCL_ACTIONS, flavour_spec
+from offboard.service.flight import Excitation
 from offboard.service.identify import AXES, doublets
 from offboard.service.timing import SampleClock
 from tests.replay.recorded import DATA, OURS, attitude_stream, excitation_rows, frames
@@ -43,6 +44,24 @@ def test_the_sample_clock_reads_each_real_px4_stream_within_1_percent(name: str,
         assert {4, 8, 12, 16} <= gaps  # and its 4 ms grid
 
 
+Row = tuple[int, float, float]
+
+
+def _doublet_train(rows: list[Row], after: float, signal: Excitation, total_s: float) -> tuple[int, list[Row]]:
+    """The doublet train flown after ``after`` (ms), cut as the service logged it live: it starts on the first
+    sample from which every setpoint sent is the train's value at that sample's time (between two axes the law
+    flies, and on PX4 the law's yaw was sending 10 deg/s and more)."""
+
+    def train(start: int) -> list[Row]:
+        return [r for r in rows if start <= r[0] and (r[0] - start) / 1000.0 < total_s]
+
+    def is_the_train(start: int) -> bool:
+        return all(abs(u - (signal((t - start) / 1000.0) or 0.0)) < 1e-6 for t, u, _ in train(start))
+
+    start = next(t for t, _, _ in rows if t > after and is_the_train(t))
+    return start, train(start)
+
+
 def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
     """The doublets `offboard identify` flew on PX4, cut from the recording exactly as the service logged them
     live (the setpoints must be the doublet train, sample for sample), fitted again: the file it wrote."""
@@ -53,16 +72,7 @@ def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
     for axis, name in enumerate(AXES):
         rows = excitation_rows("px4_identify", axis)
 
-        def train(start: int) -> list[tuple[int, float, float]]:
-            return [r for r in rows if start <= r[0] and (r[0] - start) / 1000.0 < total_s]
-
-        def is_the_train(start: int) -> bool:
-            return all(abs(u - signal((t - start) / 1000.0)) < 1e-6 for t, u, _ in train(start))
-
-        # the sample it started on: the first from which every setpoint sent is the doublet train's value at
-        # that sample's time (between two axes the law flies, and PX4's yaw had it sending 10 deg/s and more)
-        start = next(t for t, _, _ in rows if t > after and is_the_train(t))
-        seg = train(start)
+        start, seg = _doublet_train(rows, after, signal, total_s)
         fit = fit_first_order([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
                               split_s=start / 1000.0 + split_s)
         want = live[name]
