@@ -10,7 +10,9 @@ from typing import Any
 
 from pymavlink import mavutil
 
+from offboard.link.flavours import flavour_spec
 from offboard.link.sequence import SequenceGaps
+from offboard.service.flight import Excitation
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "sitl"
 OURS = 191  # the service's component id
@@ -75,3 +77,37 @@ def excitation_rows(name: str, axis: int) -> list[tuple[int, float, float]]:
         elif kind == "SET_ATTITUDE_TARGET" and m.get_srcComponent() == OURS and m.type_mask & 128:
             sent.setdefault(int(m.time_boot_ms), float(getattr(m, field)))
     return [(t, u, measured[t]) for t, u in sorted(sent.items()) if t in measured]
+
+
+Row = tuple[int, float, float]
+
+
+def doublet_train(rows: list[Row], after: float, signal: Excitation, total_s: float) -> tuple[int, list[Row]]:
+    """The doublet train flown after ``after`` (ms), cut as the service logged it live: it starts on the first
+    sample from which every setpoint sent is the train's value at that sample's time (between two axes the law
+    flies, and on PX4 the law's yaw was sending 10 deg/s and more)."""
+
+    def train(start: int) -> list[Row]:
+        return [r for r in rows if start <= r[0] and (r[0] - start) / 1000.0 < total_s]
+
+    def is_the_train(start: int) -> bool:
+        return all(abs(u - (signal((t - start) / 1000.0) or 0.0)) < 1e-6 for t, u, _ in train(start))
+
+    start = next(t for t, _, _ in rows if t > after and is_the_train(t))
+    return start, train(start)
+
+
+def modes(name: str, flavour: str) -> list[tuple[float, str, bool]]:
+    """(time, mode, armed) at every change, from the autopilot's HEARTBEATs as the service decodes them."""
+    spec = flavour_spec(flavour)
+    out: list[tuple[float, str, bool]] = []
+    for m in frames(name):
+        if m.get_type() != "HEARTBEAT" or m.get_srcComponent() != 1:
+            continue
+        mode = spec.mode_by_custom(int(m.custom_mode))
+        armed = bool(m.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        state = (mode.name if mode else f"?{m.custom_mode:#x}", armed)
+        assert state[0] == mavutil.mode_string_v10(m)  # our flavour facts name the modes as pymavlink does
+        if not out or out[-1][1:] != state:
+            out.append((m._timestamp, *state))
+    return out

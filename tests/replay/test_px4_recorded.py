@@ -14,14 +14,12 @@ import math
 import tomllib
 
 import pytest
-from pymavlink import mavutil
 
 from offboard.control.identify import fit_first_order
-from offboard.link.flavours import PX4_OFFBOARD_LOSS_ACTIONS, PX4_RCL_ACTIONS, flavour_spec
-from offboard.service.flight import Excitation
+from offboard.link.flavours import PX4_OFFBOARD_LOSS_ACTIONS, PX4_RCL_ACTIONS
 from offboard.service.identify import AXES, doublets
 from offboard.service.timing import SampleClock
-from tests.replay.recorded import DATA, OURS, attitude_stream, excitation_rows, frames
+from tests.replay.recorded import DATA, OURS, attitude_stream, doublet_train, excitation_rows, frames, modes
 
 
 @pytest.mark.parametrize(("name", "asked_hz"), [("px4_stream_50hz", 50), ("px4_stream_100hz", 100),
@@ -44,24 +42,6 @@ def test_the_sample_clock_reads_each_real_px4_stream_within_1_percent(name: str,
         assert {4, 8, 12, 16} <= gaps  # and its 4 ms grid
 
 
-Row = tuple[int, float, float]
-
-
-def _doublet_train(rows: list[Row], after: float, signal: Excitation, total_s: float) -> tuple[int, list[Row]]:
-    """The doublet train flown after ``after`` (ms), cut as the service logged it live: it starts on the first
-    sample from which every setpoint sent is the train's value at that sample's time (between two axes the law
-    flies, and on PX4 the law's yaw was sending 10 deg/s and more)."""
-
-    def train(start: int) -> list[Row]:
-        return [r for r in rows if start <= r[0] and (r[0] - start) / 1000.0 < total_s]
-
-    def is_the_train(start: int) -> bool:
-        return all(abs(u - (signal((t - start) / 1000.0) or 0.0)) < 1e-6 for t, u, _ in train(start))
-
-    start = next(t for t, _, _ in rows if t > after and is_the_train(t))
-    return start, train(start)
-
-
 def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
     """The doublets `offboard identify` flew on PX4, cut from the recording exactly as the service logged them
     live (the setpoints must be the doublet train, sample for sample), fitted again: the file it wrote."""
@@ -72,7 +52,7 @@ def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
     for axis, name in enumerate(AXES):
         rows = excitation_rows("px4_identify", axis)
 
-        start, seg = _doublet_train(rows, after, signal, total_s)
+        start, seg = doublet_train(rows, after, signal, total_s)
         fit = fit_first_order([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
                               split_s=start / 1000.0 + split_s)
         want = live[name]
@@ -86,24 +66,6 @@ def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
     assert live["yaw"]["tau_s"] > 5 * max(live["roll"]["tau_s"], live["pitch"]["tau_s"])
 
 
-def _modes(name: str) -> list[tuple[float, str, bool]]:
-    """(time, mode, armed) at every change, from the autopilot's HEARTBEATs as the service decodes them."""
-    spec = flavour_spec("px4")
-    out: list[tuple[float, str, bool]] = []
-    for m in frames(name):
-        if m.get_type() != "HEARTBEAT" or m.get_srcComponent() != 1:
-            continue
-        mode = spec.mode_by_custom(int(m.custom_mode))
-        state = (mode.name if mode else f"?{m.custom_mode:#x}", bool(m.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED))
-        assert state[0] == mavutil.mode_string_v10(m)  # our flavour facts name PX4's modes as pymavlink does
-        if not out or out[-1][1:] != state:
-            out.append((m._timestamp, *state))
-    return out
-
-
-M = mavutil.mavlink
-
-
 @pytest.mark.parametrize("name", ["px4_failsafe_default", "px4_failsafe_configured"])
 def test_px4s_offboard_loss_failsafe_is_the_one_our_flavour_facts_predict(name: str) -> None:
     """The service flew, then a relay dropped its every datagram (the service kept recording): PX4 left
@@ -114,12 +76,12 @@ def test_px4s_offboard_loss_failsafe_is_the_one_our_flavour_facts_predict(name: 
     action = PX4_OFFBOARD_LOSS_ACTIONS[p["COM_OBL_RC_ACT"]]
     if p["COM_OBL_RC_ACT"] in (0, 1, 2):
         action = PX4_RCL_ACTIONS[p["NAV_RCL_ACT"]]
-    modes = _modes(name)
+    changes = modes(name, "px4")
     muted = meta["muted_unix_s"]
-    before = [m for m in modes if m[0] < muted]
-    after = [m for m in modes if m[0] >= muted]
+    before = [m for m in changes if m[0] < muted]
+    after = [m for m in changes if m[0] >= muted]
     assert before[-1][1:] == ("OFFBOARD", True)
-    assert after and after[0][1:] == (action, True), modes  # still armed: flying on PX4's own
+    assert after and after[0][1:] == (action, True), changes  # still armed: flying on PX4's own
     assert after[0][0] - muted <= p["COM_OF_LOSS_T"] + 1.1
     # and what the service did meanwhile: it kept answering every sample until it saw the change
     sent = [m for m in frames(name) if m.get_srcComponent() == OURS and m.get_type() == "SET_ATTITUDE_TARGET"]
@@ -129,11 +91,11 @@ def test_px4s_offboard_loss_failsafe_is_the_one_our_flavour_facts_predict(name: 
 def test_engage_and_sigint_hand_back_as_px4_showed_them() -> None:
     """`offboard run --engage --arm --takeoff 5 --configure`, Ctrl-C after ~12 s: PX4's HEARTBEATs go
     Hold (disarmed) → OFFBOARD → armed → Hold (still armed), and the setpoints started before the switch."""
-    modes = _modes("px4_engage_handback")
-    assert [m[1:] for m in modes] == [("LOITER", False), ("OFFBOARD", False), ("OFFBOARD", True), ("LOITER", True)]
+    changes = modes("px4_engage_handback", "px4")
+    assert [m[1:] for m in changes] == [("LOITER", False), ("OFFBOARD", False), ("OFFBOARD", True), ("LOITER", True)]
     sent = [m._timestamp for m in frames("px4_engage_handback")
             if m.get_srcComponent() == OURS and m.get_type() == "SET_ATTITUDE_TARGET"]
-    assert modes[1][0] - sent[0] >= 1.0  # ≥ 1 s of setpoints before PX4 entered OFFBOARD (its rule)
+    assert changes[1][0] - sent[0] >= 1.0  # ≥ 1 s of setpoints before PX4 entered OFFBOARD (its rule)
 
 
 def test_the_whole_parameter_list_came_through_px4s_forwarding() -> None:

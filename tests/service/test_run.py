@@ -96,6 +96,17 @@ def test_px4_unsafe_failsafe_configuration_is_refused_naming_the_parameters(
     assert v.mode() == "POSCTL"  # nothing was touched
 
 
+def test_ardupilot_guid_timeout_over_1_s_is_refused_naming_it(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    """Real ArduCopter SITL at the default GUID_TIMEOUT = 3 s flew our last body-rate target for 3 s after the
+    link died (yawed 166°, rolled to 24°: tests/data/sitl/ap_failsafe_guided) before levelling."""
+    v = vehicle("--flavour", "ardupilot")
+    s = service("--connect", v.url)
+    assert s.wait(20) == 6, s.output
+    assert "GUID_TIMEOUT = 3" in s.output and "--configure" in s.output
+
+
 def test_kill_9_leaves_the_vehicle_to_px4s_failsafe_and_no_setpoint_follows(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:
@@ -116,8 +127,9 @@ def test_ardupilot_engage_guided_take_off_then_guided_nogps_and_brake_on_sigint(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:
     v = vehicle("--flavour", "ardupilot")
-    s = service("--connect", v.url, "--engage", "--arm", "--takeoff", "3")
+    s = service("--connect", v.url, "--engage", "--arm", "--takeoff", "3", "--configure")
     s.wait_for(r"the thrust field is climb rate")  # GUID_OPTIONS = 0: flown, not refused
+    s.wait_for(r"configured GUID_TIMEOUT: 3 -> 0\.5")  # ArduPilot would fly our last target for 3 s
     s.wait_for(r"taking off to 3 m in GUIDED", 20)
     s.wait_for(r"in control", 20)
     v.wait_mode("GUIDED_NOGPS")
@@ -303,7 +315,7 @@ def test_ardupilot_attach_in_guided_nogps_and_release(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:
     v = vehicle("--flavour", "ardupilot")
-    s = service("--connect", v.url, "--ref-deg", "4", "0", "0")
+    s = service("--connect", v.url, "--ref-deg", "4", "0", "0", "--configure")
     s.wait_for(r"design flown at its own T = 10\.00 ms")
     assert v.command(M.MAV_CMD_DO_SET_MODE, 1, 20) == M.MAV_RESULT_ACCEPTED  # the pilot: GUIDED_NOGPS
     assert v.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == M.MAV_RESULT_ACCEPTED

@@ -1,0 +1,84 @@
+"""What real ArduCopter SITL (4.7.0-dev, master 90700977c553) did, replayed on a machine without one.
+
+Flown with `offboard run` / `offboard identify` on SERIAL1 (udp 14540) and recorded with their own ``--tlog``
+(tests/data/sitl/README.md says how each was flown).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+
+import pytest
+
+from offboard.control.identify import fit_first_order
+from offboard.service.identify import AXES, doublets
+from offboard.service.timing import SampleClock
+from tests.replay.recorded import DATA, OURS, attitude_stream, doublet_train, excitation_rows, frames, modes
+
+
+@pytest.mark.parametrize(("name", "asked_hz"), [("ap_stream_50hz", 50), ("ap_stream_100hz", 100),
+                                                 ("ap_stream_250hz", 250), ("ap_identify", 100)])
+def test_the_sample_clock_reads_each_real_ardupilot_stream_within_1_percent(name: str, asked_hz: int) -> None:
+    """ArduCopter streams what it is asked for, on its 400 Hz loop (250 Hz as 2/3/5 ms gaps) and with no
+    sequence gaps; the clock reads it."""
+    s = attitude_stream(name)
+    clock = SampleClock(1.0 / asked_hz, window=1024)
+    for t, lost in zip(s.t_ms, s.lost_before, strict=True):
+        clock.classify(t, lost)
+    truth = s.rate_over_last(1025)
+    assert clock.rate_hz == pytest.approx(truth, rel=0.01)
+    assert truth == pytest.approx(asked_hz, rel=0.01)
+
+
+def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
+    live = tomllib.loads((DATA / "ap_identify.live.toml").read_text())["identification"]
+    signal, split_s, total_s = doublets(math.radians(10.0))
+    after = 0.0
+    for axis, name in enumerate(AXES):
+        start, seg = doublet_train(excitation_rows("ap_identify", axis), after, signal, total_s)
+        fit = fit_first_order([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
+                              split_s=start / 1000.0 + split_s)
+        want = live[name]
+        assert fit.samples == want["samples"]
+        assert fit.tau_s == pytest.approx(want["tau_s"], rel=1e-3), name
+        assert fit.delay_s == pytest.approx(want["delay_s"], abs=1e-9), name
+        assert fit.gain == pytest.approx(want["gain"], rel=1e-3), name
+        after = start + 1000 * total_s
+    # ArduCopter SITL's loops: roll and pitch ~14 ms + 26 ms, yaw ~20 times slower
+    assert live["yaw"]["tau_s"] > 10 * max(live["roll"]["tau_s"], live["pitch"]["tau_s"])
+
+
+def test_a_lost_link_keeps_the_last_setpoint_for_guid_timeout_then_levels_in_guided_nogps() -> None:
+    """A relay dropped every datagram of the service: ArduCopter kept flying its last body-rate target for
+    GUID_TIMEOUT (3 s by default — the vehicle yawed and rolled on), then levelled, staying in GUIDED_NOGPS
+    and armed. That is why the configuration check asks for GUID_TIMEOUT ≤ 1 s."""
+    meta = json.loads((DATA / "ap_failsafe_guided.json").read_text())
+    muted, timeout = meta["muted_unix_s"], meta["params"]["GUID_TIMEOUT"]
+    changes = modes("ap_failsafe_guided", "ardupilot")
+    assert [c[1:] for c in changes if c[0] >= muted] == []  # no mode change after the link died
+    assert [c for c in changes if c[0] < muted][-1][1:] == ("GUIDED_NOGPS", True)
+    att = [(m._timestamp - muted, math.degrees(m.roll), math.degrees(m.yaw)) for m in frames("ap_failsafe_guided")
+           if m.get_type() == "ATTITUDE" and m.get_srcComponent() == 1]
+    before = [r for r in att if -1.0 <= r[0] < 0.0]
+    still_flying = [r for r in att if 0.5 <= r[0] < timeout - 0.5]
+    levelled = [r for r in att if timeout + 1.0 <= r[0] < timeout + 3.0]
+    assert max(abs(r[1]) for r in still_flying) > max(abs(r[1]) for r in before) + 2.0  # the last command flew on
+    assert levelled and max(abs(r[1]) for r in levelled) < 1.0
+
+
+def test_engage_guided_take_off_and_sigint_hand_back_as_ardupilot_showed_them() -> None:
+    changes = [c[1:] for c in modes("ap_engage_handback", "ardupilot")]
+    assert changes == [("STABILIZE", False), ("GUIDED", False), ("GUIDED", True), ("GUIDED_NOGPS", True),
+                       ("BRAKE", True)]
+
+
+def test_the_whole_parameter_list_came_through_ardupilots_routing() -> None:
+    got: dict[int, str] = {}
+    count = None
+    for m in frames("ap_gcs_param_list"):
+        if m.get_type() == "PARAM_VALUE" and m.get_srcComponent() == OURS:
+            got[int(m.param_index)] = m.param_id
+            count = int(m.param_count)
+    assert count is not None and count > 30 and sorted(got) == list(range(count))
