@@ -14,8 +14,15 @@ from setuptools.build_meta import *  # noqa: F403  (the rest of the PEP 517/660 
 _FLAG = "OFFBOARD_MYPYC"
 
 
+# mypyc type-checks the compiled modules with mypy --strict (pyproject's [tool.mypy]), so whatever they import
+# that carries types must be in the isolated build environment too: numpy and fastcrc (pymavlink and the rest
+# are ignore_missing_imports). Without them a fresh venv's `OFFBOARD_MYPYC=1 pip install .` failed in
+# metadata generation ("Cannot find implementation or library stub for module named numpy").
+MYPYC_BUILD_REQUIRES = ["mypy>=1.10", "numpy>=1.26", "fastcrc>=0.3"]
+
+
 def _mypyc() -> list[str]:
-    return ["mypy>=1.10"] if os.environ.get(_FLAG, "0") == "1" else []
+    return list(MYPYC_BUILD_REQUIRES) if os.environ.get(_FLAG, "0") == "1" else []
 
 
 @contextlib.contextmanager
