@@ -1,0 +1,103 @@
+"""The `sitl` group's cases, written once; test_px4_sitl.py and test_ardupilot_sitl.py run them on each."""
+
+from __future__ import annotations
+
+import re
+import signal
+import time
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+
+from pymavlink import mavutil
+
+from tests.service.conftest import Service
+from tests.sitl.conftest import Gcs, ground_station, sitl
+from tests.sitl.flights import airborne, fly_steps, judge, mavproxy, never_diverged, set_autopilot_param
+
+M = mavutil.mavlink
+DEFAULTS = {"px4": {"COM_OBL_RC_ACT": 0, "COM_RCL_EXCEPT": 0}, "ardupilot": {"GUID_TIMEOUT": 3.0}}
+
+
+def handshake_and_configuration_check(gcs: Gcs, services: Callable[..., Service]) -> None:
+    """The autopilot's defaults are refused, naming the parameters; --configure sets them and it attaches."""
+    for name, value in DEFAULTS[gcs.sitl.name].items():
+        set_autopilot_param(gcs, name, value)
+    s = services("--connect", gcs.sitl.url)
+    assert s.wait(60) == 6, s.output
+    for name in DEFAULTS[gcs.sitl.name]:
+        assert name in s.output, s.output
+    s = services("--connect", gcs.sitl.url, "--configure")
+    for name in DEFAULTS[gcs.sitl.name]:
+        s.wait_for(rf"configured {name}: ", 60)
+    rate = float(s.wait_for(r"ATTITUDE at ([\d.]+) Hz").group(1))
+    assert abs(rate - 100.0) < 3.0, s.output  # the estimate of the real stream (PX4's 4 ms grid included)
+    s.wait_for(r"parameter server: \d+ parameters", 10)
+    code, _ = s.stop(signal.SIGINT)
+    assert code == 0, s.output
+
+
+def steps_and_sigint_hand_back(gcs: Gcs, services: Callable[..., Service], tmp_path: Path, *args: str) -> None:
+    s, msgs = fly_steps(gcs, services, tmp_path, *args)
+    print(judge(msgs, " ".join(args) or "shipped rates design"))
+    never_diverged(s)
+    code, took = s.stop(signal.SIGINT)
+    assert code == 0 and took < 5.0, s.output
+    hb = gcs.wait_mode(gcs.sitl.hold)
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED  # still armed, still flying
+    assert airborne(gcs.collect(2.0))
+
+
+def attitude_steps_and_kill_9(gcs: Gcs, services: Callable[..., Service], tmp_path: Path) -> None:
+    """Attitude output, the steps; then kill -9: no setpoint follows and the autopilot's own failsafe flies."""
+    s, msgs = fly_steps(gcs, services, tmp_path, "--output", "attitude")
+    print(judge(msgs, "attitude"))
+    never_diverged(s)
+    s.proc.send_signal(signal.SIGKILL)
+    t_kill = time.monotonic()
+    if gcs.sitl.name == "px4":
+        hb = gcs.wait_mode("LOITER", 5.0)  # COM_OBL_RC_ACT = 5, set by --configure
+        assert time.monotonic() - t_kill < 3.0
+    else:  # GUID_TIMEOUT = 0.5 s (--configure): levels and holds, staying in GUIDED_NOGPS
+        time.sleep(2.0)
+        after = gcs.collect(2.0)
+        hb = next(m for m in reversed(after) if m.get_type() == "HEARTBEAT")
+        assert mavutil.mode_string_v10(hb) == "GUIDED_NOGPS"
+        tilt = [abs(m.roll) + abs(m.pitch) for m in after if m.get_type() == "ATTITUDE"]
+        assert tilt and max(tilt) < 0.03
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+
+
+def identify_then_fly_its_file(gcs: Gcs, services: Callable[..., Service], tmp_path: Path) -> None:
+    out = tmp_path / "identified.toml"
+    takeoff = "5" if gcs.sitl.name == "px4" else "10"
+    ident = services("--connect", gcs.sitl.url, "--engage", "--arm", "--takeoff", takeoff, "--configure",
+                     "--out", str(out), command="identify")
+    assert ident.wait(300) == 0, ident.output
+    fits = tomllib.loads(out.read_text())["identification"]
+    for axis in ("roll", "pitch"):
+        assert fits[axis]["vaf_check"] >= 0.9 and 0.7 < fits[axis]["gain"] < 1.3, fits[axis]
+    assert fits["yaw"]["tau_s"] > 3 * fits["roll"]["tau_s"]  # yaw's loop is the slow one, on both autopilots
+    gcs.wait_mode(gcs.sitl.hold)
+    steps_and_sigint_hand_back(gcs, services, tmp_path, "--params", str(out))
+
+
+def parameters_through_routing_with_mavproxy(services: Callable[..., Service], tmp_path: Path, name: str) -> None:
+    """MAVProxy on the autopilot's GCS link, as a user drives it: the whole list of component 191 through the
+    autopilot's routing, and a set the service applies in flight."""
+    s_info = sitl(name)
+    s = services("--connect", s_info.url, "--engage", "--arm", "--takeoff", "5", "--configure")
+    try:
+        s.wait_for(r"in control", 150)
+        count = int(s.wait_for(r"parameter server: (\d+) parameters").group(1))
+        out = mavproxy(s_info.gcs_url, tmp_path, [
+            ("set target_component 191", 0.5), ("param fetch", 8.0), ("param set NDO_L 0.2", 3.0),
+            ("param show NDO_L", 1.0), ("set target_component 1", 0.5),
+        ])
+        got = [int(n) for n in re.findall(r"Received (\d+) parameters", out)]
+        assert count in got, out[-3000:]
+        s.wait_for(r"parameter NDO_L = 0\.2 applied", 5)
+        assert re.search(r"NDO_L\s+0\.2", out), out[-2000:]
+    finally:
+        for _ in ground_station(name):  # land and disarm, on failure too (after MAVProxy let go of the port)
+            pass

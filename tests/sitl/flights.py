@@ -1,0 +1,136 @@
+"""The flights the `sitl` group flies on either autopilot, and how they are judged (all three axes)."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tests.service.conftest import Service, write
+from tests.sitl.conftest import Gcs
+
+# Reference steps, s from engagement: roll 10°, pitch 10°, yaw 20° (from the heading held at engage).
+STEPS = ("t_s,roll_deg,pitch_deg,yaw_deg\n0,0,0,0\n8,10,0,0\n14,0,0,0\n18,0,10,0\n24,0,0,0\n28,0,0,20\n36,0,0,0\n")
+WINDOWS = (  # (axis, from, to, reference deg): 3-6 s after each step, the hold being judged
+    ("roll", 11.0, 14.0, 10.0), ("pitch", 21.0, 24.0, 10.0), ("yaw", 31.0, 36.0, 20.0),
+    ("roll", 39.0, 42.0, 0.0), ("pitch", 39.0, 42.0, 0.0), ("yaw", 39.0, 42.0, 0.0),
+)
+FLIGHT_S = 43.0
+# Tolerances, from the flights of 2026-12-19 (tests/data/sitl/README.md): roll and pitch held their 10° steps
+# with a spread of 0.04-0.08° (PX4 SIH, identified design) — every sample within 1° is ten times that, far inside
+# what a pilot calls holding attitude, and outside what a limit cycle or a slow drift leaves; yaw's loop is 8-20×
+# slower and noisier, so its mean must be within 1° and every sample within 3°.
+TOL_DEG = {"roll": 1.0, "pitch": 1.0, "yaw": 3.0}
+MEAN_TOL_DEG = {"roll": 0.5, "pitch": 0.5, "yaw": 1.0}
+
+
+def fly_steps(gcs: Gcs, services: Callable[..., Service], tmp_path: Path, *args: str) -> tuple[Service, list[Any]]:
+    """`offboard run --engage --arm --takeoff 5 --configure ARGS --ref-file steps`: the service and the
+    ATTITUDE/position/HEARTBEAT messages the ground station saw over the flight (``_engaged_at`` on the first)."""
+    steps = write(tmp_path / "steps.csv", STEPS)
+    s = services("--connect", gcs.sitl.url, "--engage", "--arm", "--takeoff", "5", "--configure",
+                 "--ref-file", str(steps), *args)
+    s.wait_for(r"in control", 150)  # the autopilot takes tens of seconds after boot before it arms
+    engaged = time.time()
+    gcs.drain()
+    msgs = gcs.collect(FLIGHT_S - (time.time() - engaged))
+    for m in msgs:
+        m._since_engage = m._timestamp - engaged
+    return s, msgs
+
+
+def unwrap_deg(values: list[float]) -> np.ndarray:
+    return np.degrees(np.unwrap(np.radians(values)))
+
+
+def judge(msgs: list[Any], output: str) -> dict[str, Any]:
+    """Per axis and window: mean, worst deviation; raises with all of them when any is out of tolerance."""
+    att = [m for m in msgs if m.get_type() == "ATTITUDE"]
+    assert att, "no ATTITUDE on the ground station's link"
+    t = np.array([m._since_engage for m in att])
+    yaw = unwrap_deg([m.yaw for m in att])
+    heading = float(np.mean(yaw[(t >= 0.0) & (t < 1.0)])) if np.any((t >= 0.0) & (t < 1.0)) else float(yaw[0])
+    series = {"roll": np.degrees([m.roll for m in att]), "pitch": np.degrees([m.pitch for m in att]),
+              "yaw": yaw - heading}
+    report: dict[str, Any] = {}
+    bad = []
+    for axis, a, b, want in WINDOWS:
+        sel = (t >= a) & (t < b)
+        assert np.any(sel), f"no ATTITUDE {a}-{b} s after engaging"
+        v = series[axis][sel]
+        mean, worst = float(np.mean(v) - want), float(np.max(np.abs(v - want)))
+        report[f"{axis} {want:g}° @{a:g}-{b:g} s"] = (round(mean, 2), round(worst, 2))
+        if worst > TOL_DEG[axis] or abs(mean) > MEAN_TOL_DEG[axis]:
+            bad.append(f"{axis} {want:g}° ({a:g}-{b:g} s): mean off {mean:+.2f}°, worst {worst:.2f}°")
+    assert not bad, f"{output}: " + "; ".join(bad) + f" — all windows: {report}"
+    return report
+
+
+def airborne(msgs: list[Any], above_m: float = 3.0) -> bool:
+    pos = [m for m in msgs if m.get_type() == "LOCAL_POSITION_NED"]
+    return bool(pos) and -pos[-1].z > above_m
+
+
+def never_diverged(s: Service) -> None:
+    assert "diverged" not in s.output and "left the envelope" not in s.output, s.output[-3000:]
+
+
+def deg(x: float) -> float:
+    return math.degrees(x)
+
+
+def set_autopilot_param(gcs: Gcs, name: str, value: float) -> None:
+    """Through the ground station's link, in the autopilot's own encoding (PX4 integers byte-wise)."""
+    import struct
+
+    from pymavlink import mavutil
+
+    M = mavutil.mavlink
+    ptype, wire = M.MAV_PARAM_TYPE_REAL32, float(value)
+    if gcs.sitl.name == "px4" and name != "COM_OF_LOSS_T":
+        ptype, wire = M.MAV_PARAM_TYPE_INT32, struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    for _ in range(5):
+        gcs.m.mav.param_set_send(gcs.sysid, 1, name.encode(), wire, ptype)
+        p = gcs.m.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
+        if p is not None and p.param_id == name:
+            return
+    raise AssertionError(f"no PARAM_VALUE for {name}")
+
+
+def mavproxy(gcs_url: str, workdir: Path, commands: list[tuple[str, float]]) -> str:
+    """MAVProxy headless on the autopilot's GCS link, typing ``commands`` (each then waiting its seconds)."""
+    import os
+    import subprocess
+    import threading
+
+    proc = subprocess.Popen(
+        ["mavproxy.py", f"--master={gcs_url}", "--default-modules=param", f"--state-basedir={workdir}"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=workdir,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    assert proc.stdin is not None and proc.stdout is not None
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)  # type: ignore[union-attr]
+    reader.start()
+    try:
+        deadline = time.monotonic() + 60.0
+        while not any("Detected vehicle" in ln for ln in lines):
+            seen = "".join(lines)
+            assert time.monotonic() < deadline and proc.poll() is None, f"MAVProxy did not see the vehicle:\n{seen}"
+            time.sleep(0.1)
+        for cmd, wait in [("set param_ftp 0", 0.2), *commands, ("exit", 0.0)]:
+            proc.stdin.write(cmd + "\n")
+            proc.stdin.flush()
+            time.sleep(wait)
+        proc.stdin.close()
+        proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        reader.join(timeout=5)
+    return "".join(lines)
