@@ -10,6 +10,8 @@ import sys
 import zipfile
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -18,6 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 BUILD_LEFTOVERS = shutil.ignore_patterns("build", "dist", "*.egg-info", ".git", ".*cache", ".hypothesis", "*.so")
 
 
+@pytest.mark.long
 def test_the_wheel_ships_the_presets_and_runs_from_anywhere(tmp_path: Path) -> None:
     wheels = tmp_path / "wheels"
     src = tmp_path / "src"

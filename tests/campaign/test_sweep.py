@@ -97,6 +97,7 @@ def reference(tmp_path: Path) -> tuple[Path, list[dict[str, Any]]]:
     return cfg, rows(out)
 
 
+@pytest.mark.long
 def test_a_killed_campaign_resumes_from_disk_to_the_same_result(
     tmp_path: Path, reference: tuple[Path, list[dict[str, Any]]]
 ) -> None:
@@ -120,6 +121,7 @@ def test_a_killed_campaign_resumes_from_disk_to_the_same_result(
     assert rows(out) == expected
 
 
+@pytest.mark.long
 def test_a_killed_worker_costs_no_run(tmp_path: Path, reference: tuple[Path, list[dict[str, Any]]]) -> None:
     cfg, expected = reference
     out = tmp_path / "worker"

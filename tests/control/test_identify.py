@@ -59,6 +59,7 @@ def test_first_order_plus_delay_is_recovered(tau: float, gain: float, delay: flo
     assert fit.vaf_check > 0.97 and fit.acceptable(0.9)
 
 
+@pytest.mark.long
 @pytest.mark.parametrize(("wn", "zeta", "delay"), [(11.0, 0.9, 0.0), (8.0, 0.6, 0.02), (15.0, 1.2, 0.01)])
 def test_second_order_plus_delay_is_recovered(wn: float, zeta: float, delay: float) -> None:
     rng = np.random.default_rng(3)

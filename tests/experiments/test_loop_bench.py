@@ -10,8 +10,10 @@ import sys
 
 import pytest
 
+OTHER_PEERS = [pytest.param(p, marks=pytest.mark.long) for p in ("pymavlink", "floor", "mavsdk")]
 
-@pytest.mark.parametrize("peer", ["ours", "pymavlink", "floor", "mavsdk"])
+
+@pytest.mark.parametrize("peer", ["ours", *OTHER_PEERS])
 def test_bench_loop_measures_each_peer(peer: str) -> None:
     out = subprocess.run([sys.executable, "-m", "offboard.cli", "bench", "loop", "--rate", "200", "--seconds", "2",
                           "--peer", peer, "--json"], capture_output=True, text=True, timeout=120, check=False)

@@ -80,6 +80,7 @@ def test_unsupported_scenarios_exit_2(args: list[str], message: str) -> None:
     assert out.returncode == 2 and message in out.stderr, out.stderr
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_rates_output_flies_through_the_autopilots_rate_loop(flavour: str) -> None:
     """The mode real autopilots take: body-rate setpoints (SET_ATTITUDE_TARGET mask 128) into the emulated
@@ -94,6 +95,7 @@ def test_rates_output_flies_through_the_autopilots_rate_loop(flavour: str) -> No
         assert no_ndo[ax]["peak_8_20_deg"] > 10 * ndo[ax]["peak_8_20_deg"]
 
 
+@pytest.mark.long
 def test_attitude_output_flies_through_the_autopilots_attitude_loop() -> None:
     """Quaternion setpoints (mask 7) into the emulated attitude P + rate PI loops, modelled as second order."""
     rep = report_of(loopback("--params", "flyable", "--ts", "0.01", "--output", "attitude", "--flavour", "ardupilot"))

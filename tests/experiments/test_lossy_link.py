@@ -32,6 +32,7 @@ def relay() -> Iterator[Callable[[float], UdpRelay]]:
         r.close()
 
 
+@pytest.mark.long
 def test_a_lossy_link_flies_the_same_flight(
     start_bridge: Callable[..., Bridge], relay: Callable[[float], UdpRelay]
 ) -> None:

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import pytest
 from pymavlink import mavutil
 
 from offboard.experiments.fault_proxy import FaultProxy, Faults
@@ -28,6 +29,7 @@ def _paper_disturbance(v: Vehicle) -> None:
         assert v.recv("PARAM_VALUE", 2.0, lambda m, n=name: m.param_id == n.decode()) is not None
 
 
+@pytest.mark.long
 def test_a_bad_link_is_flown_through(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], proxy: Callable[..., FaultProxy], tmp_path: Path
 ) -> None:

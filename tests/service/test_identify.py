@@ -71,6 +71,7 @@ def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_
     assert roll and max(abs(r) for r in roll) < 2.0
 
 
+@pytest.mark.long
 def test_identify_per_axis_with_gyro_noise_finds_a_yaw_loop_tuned_apart(
     vehicle: Callable[..., Vehicle], tmp_path: Path
 ) -> None:
@@ -93,6 +94,7 @@ def test_identify_per_axis_with_gyro_noise_finds_a_yaw_loop_tuned_apart(
     assert tau[1] == load_param_set("rates").inner_loop.tau_s[1]  # pitch not identified: the base design's
 
 
+@pytest.mark.long
 def test_identify_the_attitude_loop_second_order(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
     v = vehicle("--flavour", "px4")
     out = tmp_path / "att.toml"
@@ -104,6 +106,7 @@ def test_identify_the_attitude_loop_second_order(vehicle: Callable[..., Vehicle]
     assert fit["vaf_check"] >= 0.95
 
 
+@pytest.mark.long
 def test_a_poor_fit_is_refused_and_nothing_is_written(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
     v = vehicle("--flavour", "px4")
     set_bridge_param(v, "SIM_NOISE_RATE", 40.0)  # a gyro drowning the response (deg/s, 1 sigma)
@@ -113,6 +116,7 @@ def test_a_poor_fit_is_refused_and_nothing_is_written(vehicle: Callable[..., Veh
     assert not out.exists()
 
 
+@pytest.mark.long
 def test_a_100_ms_latency_is_identified_and_flown_with_the_predictor_and_not_without(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
 ) -> None:

@@ -178,6 +178,7 @@ def d_hat_after_a_push(v: Vehicle, seconds: float = 0.4, hz: float = 25.0) -> fl
     return sum(values) / len(values)
 
 
+@pytest.mark.long
 def test_an_ndo_gain_set_mid_flight_changes_how_fast_the_estimate_converges(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
 ) -> None:

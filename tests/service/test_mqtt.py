@@ -91,6 +91,7 @@ def roll_deg(v: Vehicle, seconds: float) -> list[float]:
     return [math.degrees(m.roll) for m in v.attitudes(seconds) if m.get_type() == "ATTITUDE"]
 
 
+@pytest.mark.long
 def test_telemetry_reference_and_a_broker_restart(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], broker: Broker
 ) -> None:

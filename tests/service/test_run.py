@@ -186,6 +186,7 @@ def _roll_deg(v: Vehicle, seconds: float) -> list[float]:
     return [math.degrees(m.roll) for m in v.attitudes(seconds) if m.get_type() == "ATTITUDE"]
 
 
+@pytest.mark.long
 @pytest.mark.parametrize("rate", [50, 100, 200, 250])
 def test_one_design_flies_every_link_rate_measured_from_time_boot_ms(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], rate: int
@@ -207,6 +208,7 @@ def test_one_design_flies_every_link_rate_measured_from_time_boot_ms(
     assert code == 0, s.output
 
 
+@pytest.mark.long
 def test_jitter_drops_duplicates_and_reordering_are_flown_through(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], relay: Callable[..., UdpRelay]
 ) -> None:
@@ -249,6 +251,7 @@ disturbance_scale = 1.0
     ("output", "extra", "bound_deg"),
     [("rates", [], 0.8), ("attitude", [], 0.8), ("actuator", ["--rate", "250"], 0.8)],
 )
+@pytest.mark.long
 def test_each_output_mode_flies_the_papers_disturbance_schedule_in_real_time(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path,
     output: str, extra: list[str], bound_deg: float,
@@ -286,6 +289,7 @@ def test_setpoints_flow_within_two_seconds_of_launch(
     assert code == 0 and took < 2.0, s.output
 
 
+@pytest.mark.long
 def test_arming_is_retried_until_the_vehicle_is_ready_with_progress(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:
@@ -300,6 +304,7 @@ def test_arming_is_retried_until_the_vehicle_is_ready_with_progress(
     assert s.stop(signal.SIGINT)[0] == 0
 
 
+@pytest.mark.long
 def test_a_vehicle_that_never_arms_is_its_own_exit_code(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:
@@ -311,6 +316,7 @@ def test_a_vehicle_that_never_arms_is_its_own_exit_code(
     assert "refused to arm for 3 s" in s.output and "Traceback" not in s.output
 
 
+@pytest.mark.long
 def test_ardupilot_attach_in_guided_nogps_and_release(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:
@@ -331,6 +337,7 @@ def test_ardupilot_attach_in_guided_nogps_and_release(
     assert "handing back" not in s.output  # not in control: nothing to hand back
 
 
+@pytest.mark.long
 def test_attach_takes_over_at_once_a_vehicle_already_in_offboard(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:

@@ -6,6 +6,7 @@ import re
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from pymavlink import mavutil
 
 from .conftest import Bridge, gcs, recv, run_mavproxy
@@ -37,6 +38,7 @@ def test_mavproxy_arms_px4(start_bridge: Callable[..., Bridge], tmp_path: Path) 
     assert "COMPONENT_ARM_DISARM: ACCEPTED" in out
 
 
+@pytest.mark.long
 def test_mavproxy_signed_with_the_same_passphrase_arms_a_signing_bridge_and_unsigned_does_not(
     start_bridge: Callable[..., Bridge], tmp_path: Path
 ) -> None:

@@ -19,6 +19,16 @@ M = mavutil.mavlink
 DEFAULTS = {"px4": {"COM_OBL_RC_ACT": 0, "COM_RCL_EXCEPT": 0}, "ardupilot": {"GUID_TIMEOUT": 3.0}}
 
 
+def judged(s: Service, msgs: list[object], what: str) -> None:
+    """Every axis within tolerance and no automatic hand-back; on failure, what the service said."""
+    try:
+        print(what, judge(msgs, what))
+        never_diverged(s)
+    except AssertionError as exc:
+        lines = [ln for ln in s.output.splitlines() if " INFO in control;" not in ln]
+        raise AssertionError(f"{exc}\n--- offboard said ---\n" + "\n".join(lines[-40:])) from None
+
+
 def handshake_and_configuration_check(gcs: Gcs, services: Callable[..., Service]) -> None:
     """The autopilot's defaults are refused, naming the parameters; --configure sets them and it attaches."""
     for name, value in DEFAULTS[gcs.sitl.name].items():
@@ -39,8 +49,7 @@ def handshake_and_configuration_check(gcs: Gcs, services: Callable[..., Service]
 
 def steps_and_sigint_hand_back(gcs: Gcs, services: Callable[..., Service], tmp_path: Path, *args: str) -> None:
     s, msgs = fly_steps(gcs, services, tmp_path, *args)
-    print(judge(msgs, " ".join(args) or "shipped rates design"))
-    never_diverged(s)
+    judged(s, msgs, " ".join(args) or "shipped rates design")
     code, took = s.stop(signal.SIGINT)
     assert code == 0 and took < 5.0, s.output
     hb = gcs.wait_mode(gcs.sitl.hold)
@@ -51,8 +60,7 @@ def steps_and_sigint_hand_back(gcs: Gcs, services: Callable[..., Service], tmp_p
 def attitude_steps_and_kill_9(gcs: Gcs, services: Callable[..., Service], tmp_path: Path) -> None:
     """Attitude output, the steps; then kill -9: no setpoint follows and the autopilot's own failsafe flies."""
     s, msgs = fly_steps(gcs, services, tmp_path, "--output", "attitude")
-    print(judge(msgs, "attitude"))
-    never_diverged(s)
+    judged(s, msgs, "attitude")
     s.proc.send_signal(signal.SIGKILL)
     t_kill = time.monotonic()
     if gcs.sitl.name == "px4":

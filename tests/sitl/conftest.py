@@ -10,9 +10,11 @@ the vehicle and waits for the autopilot to disarm it: every test leaves it lande
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
+import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -135,11 +137,9 @@ def services() -> Iterator[Callable[..., Service]]:
     for s in running:
         if s.proc.poll() is None:
             s.proc.send_signal(signal.SIGINT)  # a hand-back, as a user's Ctrl-C
-            try:
+            with contextlib.suppress(subprocess.TimeoutExpired):
                 s.proc.wait(timeout=8)
-            except Exception:
-                s.kill()
-        s.proc.wait(timeout=10)
+        s.kill()  # SIGKILL if still running; its exit awaited, its output closed
 
 
 def ground_station(name: str) -> Iterator[Gcs]:
