@@ -43,6 +43,7 @@ from offboard.link.transport import Link, parse_url
 from sim_bridge import telemetry
 from sim_bridge.autopilot import ACCEPTED, DENIED, FORCE_ARM_MAGIC, Autopilot
 from sim_bridge.forwarding import PX4_FORWARD_INTERVAL_S, ForwardBuffer
+from sim_bridge.px4_timing import Px4StreamClock
 from sim_bridge.sim_params import build_param_table
 
 __all__ = ["BridgeConfig", "SimBridge"]
@@ -127,6 +128,10 @@ class SimBridge:
         self.overrun_steps = 0
         self.forwarded = 0
         # PX4 forwards through a small buffer per outgoing link, one message per main-loop iteration
+        # SIM_PX4_GRID = 1: ATTITUDE on SIH's 4 ms grid, not every slot, as PX4 SITL (sim_bridge.px4_timing); real
+        # time only (lockstep answers every step at once). Off by default: benchmarks want the exact rate asked.
+        self._px4_clock: Px4StreamClock | None = None
+        self._px4_attitude: MAVLinkMessage | None = None
         self._forward_buffers: dict[int, ForwardBuffer] = (
             {lk.index: ForwardBuffer() for lk in self.links} if self.flavour.name == "px4" else {}
         )
@@ -297,10 +302,18 @@ class SimBridge:
 
     def _service_streams(self) -> None:
         now = self.now
+        px4 = self._px4_clock
+        slot = px4 is not None and px4.tick(now)
+        if px4 is not None and px4.fresh and slot:
+            self._px4_attitude = telemetry.attitude(self.ap)  # this slot's sample, stamped with its time
         for link in self.links:
             st = self._streams[link.index]
             for msgid, interval in st.intervals_s.items():
                 if interval <= 0:
+                    continue
+                if px4 is not None and msgid == M.MAVLINK_MSG_ID_ATTITUDE:
+                    if slot and self._px4_attitude is not None and px4.due(link.index, now, interval):
+                        link.send(self._px4_attitude)
                     continue
                 due = st.next_due_s.get(msgid, now)
                 if now + 1e-9 >= due:
@@ -541,6 +554,8 @@ class SimBridge:
             )
 
     def _param_changed(self, name: str, value: float) -> None:
+        if name == "SIM_PX4_GRID":
+            self._px4_clock = Px4StreamClock(self.sysid) if value and not self.config.lockstep else None
         log.info("param %s = %g", name, value)
 
     # -- introspection for tests and status ------------------------------------------------

@@ -107,6 +107,11 @@ def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
             ),
             ParamSpec("COM_RCL_EXCEPT", 0, 0, 31, "int32", "RC loss exceptions: bit 2 (4) = Offboard"),
             ParamSpec(
+                "SIM_PX4_GRID", 0, 0, 1, "int32",
+                "1: ATTITUDE as PX4 SITL streams it (4 ms grid, slots without a sample: 100 Hz as 4/8/12/16 ms "
+                "gaps, 200 asked -> ~125 Hz, 250 -> ~197 Hz); 0: every interval exactly (real time only)",
+            ),
+            ParamSpec(
                 "NAV_RCL_ACT", 2, 0, 6, "int32",
                 "RC loss action: 1 Hold, 2 Return, 3 Land, 5 Terminate, 6 Disarm (0: none); also what a stick-mode "
                 "COM_OBL_RC_ACT becomes without RC",

@@ -105,7 +105,7 @@ def test_mavproxy_lists_and_sets(start_bridge: Callable[..., Bridge], tmp_path: 
             ("param show COM_OBL_RC_ACT", 0.5),
         ],
     )
-    assert "Received 41 parameters" in out  # every one of them (param_count)
+    assert "Received 42 parameters" in out  # every one of them (param_count)
     assert "COM_OBL_RC_ACT   4" in out
     saved = (tmp_path / "mav.parm").read_text()
     assert "SIM_MASS" in saved and "COM_OF_LOSS_T" in saved

@@ -26,7 +26,8 @@ def judged(s: Service, msgs: list[object], what: str) -> None:
         never_diverged(s)
     except AssertionError as exc:
         lines = [ln for ln in s.output.splitlines() if " INFO in control;" not in ln]
-        raise AssertionError(f"{exc}\n--- offboard said ---\n" + "\n".join(lines[-40:])) from None
+        raise AssertionError(f"{exc}\n--- offboard said (flight record: its --tlog, `offboard plot` draws it) ---\n"
+                             + "\n".join(lines[-40:])) from None
 
 
 def handshake_and_configuration_check(gcs: Gcs, services: Callable[..., Service]) -> None:

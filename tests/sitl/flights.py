@@ -33,7 +33,7 @@ def fly_steps(gcs: Gcs, services: Callable[..., Service], tmp_path: Path, *args:
     ATTITUDE/position/HEARTBEAT messages the ground station saw over the flight (``_engaged_at`` on the first)."""
     steps = write(tmp_path / "steps.csv", STEPS)
     s = services("--connect", gcs.sitl.url, "--engage", "--arm", "--takeoff", "5", "--configure",
-                 "--ref-file", str(steps), *args)
+                 "--ref-file", str(steps), "--tlog", str(tmp_path / "flight.tlog"), *args)
     s.wait_for(r"in control", 150)  # the autopilot takes tens of seconds after boot before it arms
     engaged = time.time()
     gcs.drain()
