@@ -137,6 +137,15 @@ def test_the_service_survives_100k_hostile_frames_in_flight(start_bridge: Callab
         gcs.close()
 
 
+def _plant_attitude(gcs: Any, timeout: float = 3.0) -> Any:
+    deadline = time.monotonic() + timeout
+    while (left := deadline - time.monotonic()) > 0:
+        m = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=left)
+        if m is not None and m.get_srcComponent() == 1:
+            return m
+    return None
+
+
 @pytest.mark.long
 def test_the_vehicle_survives_100k_hostile_frames(start_bridge: Callable[..., Bridge]) -> None:
     """The plant endpoint on its own: random well-formed frames may legitimately command it (a broadcast
@@ -150,14 +159,16 @@ def test_the_vehicle_survives_100k_hostile_frames(start_bridge: Callable[..., Br
     try:
         assert gcs.wait_heartbeat(timeout=15) is not None
         theirs = fetch_params(gcs, 1)
-        a0 = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=3)
+        a0 = _plant_attitude(gcs)
         t0 = time.monotonic()
         # SIM_SEED is the one unbounded parameter (any integer is a seed): a storm cannot be invalid for it
         _fuzz(fuzz_port, 2, (1, 1), [n for n in theirs if n != "SIM_SEED"], (1, 191))
         assert bridge.proc.poll() is None, bridge.log_text()[-3000:]
         while gcs.recv_match(blocking=False) is not None:
             pass
-        a1 = gcs.recv_match(type="ATTITUDE", blocking=True, timeout=3)
+        # the plant's own ATTITUDE: the storm spoofs component 191, and the PX4-like routing still passes on what
+        # it queued of it (one frame per 4 ms, as PX4 forwards)
+        a1 = _plant_attitude(gcs)
         wall = time.monotonic() - t0
         assert a0 is not None and a1 is not None
         sim = (a1.time_boot_ms - a0.time_boot_ms) / 1000.0
