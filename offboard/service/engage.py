@@ -21,6 +21,7 @@ from offboard.service.run_config import RunConfig
 __all__ = ["arm", "engage", "set_mode"]
 
 M = mavlink
+AIRBORNE_M = 1.0  # armed and this far above the estimator's origin: flying already, no take-off
 POSITION_WAIT_S = 10.0  # how long a take-off waits for the first altitude estimate after arming
 
 
@@ -101,6 +102,12 @@ async def engage(
 async def _ardupilot_takeoff(
     s: AutopilotSession, spec: FlavourSpec, loop: FlightLoop, cfg: RunConfig, alt_m: float, stop: asyncio.Event
 ) -> None:
+    alt = loop.vertical.altitude_m
+    if s.armed and math.isfinite(alt) and alt > AIRBORNE_M:
+        # ArduCopter refuses NAV_TAKEOFF in the air (MAV_RESULT_FAILED: seen on SITL after `offboard identify`
+        # handed back to BRAKE at 10 m); the vehicle is where a take-off would have left it
+        print(f"already airborne at {alt:.1f} m: no GUIDED take-off", flush=True)
+        return
     await set_mode(s, spec, "GUIDED", cfg.mode_timeout_s)
     await arm(s, cfg.arm_timeout_s)
     deadline = time.monotonic() + POSITION_WAIT_S  # its EKF may set the origin only now

@@ -96,6 +96,23 @@ def test_px4_unsafe_failsafe_configuration_is_refused_naming_the_parameters(
     assert v.mode() == "POSCTL"  # nothing was touched
 
 
+def test_ardupilot_take_off_asked_of_a_vehicle_already_flying_is_skipped(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    """ArduCopter answers NAV_TAKEOFF in the air with FAILED (real SITL, after `identify` handed back to BRAKE at
+    10 m): a second `run --takeoff` flies from where the vehicle is."""
+    v = vehicle("--flavour", "ardupilot")
+    first = service("--connect", v.url, "--engage", "--arm", "--takeoff", "3", "--configure")
+    first.wait_for(r"in control", 25)
+    assert first.stop(signal.SIGINT)[0] == 0, first.output
+    second = service("--connect", v.url, "--engage", "--arm", "--takeoff", "3", "--configure")
+    second.wait_for(r"already airborne at [\d.]+ m: no GUIDED take-off", 20)
+    second.wait_for(r"in control", 10)
+    v.drain()
+    assert v.altitude_m() > 2.0
+    assert second.stop(signal.SIGINT)[0] == 0, second.output
+
+
 def test_ardupilot_guid_timeout_over_1_s_is_refused_naming_it(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:

@@ -133,4 +133,7 @@ def mavproxy(gcs_url: str, workdir: Path, commands: list[tuple[str, float]]) -> 
             proc.kill()
             proc.wait()
         reader.join(timeout=5)
+        if not proc.stdin.closed:
+            proc.stdin.close()
+        proc.stdout.close()
     return "".join(lines)
