@@ -93,11 +93,10 @@ def identify_then_fly_its_file(gcs: Gcs, services: Callable[..., Service], tmp_p
 
 def parameters_through_routing_with_mavproxy(services: Callable[..., Service], tmp_path: Path, name: str) -> None:
     """MAVProxy on the autopilot's GCS link, as a user drives it: the whole list of component 191 through the
-    autopilot's routing, and a set the service applies in flight."""
+    autopilot's routing, and a set the service applies (attached, not flying: the flights are the other cases)."""
     s_info = sitl(name)
-    s = services("--connect", s_info.url, "--engage", "--arm", "--takeoff", "5", "--configure")
+    s = services("--connect", s_info.url, "--configure")  # attached, on the ground: routing, not flight, is tested
     try:
-        s.wait_for(r"in control", 150)
         count = int(s.wait_for(r"parameter server: (\d+) parameters").group(1))
         out = mavproxy(s_info.gcs_url, tmp_path, [
             ("set target_component 191", 0.5), ("param fetch", 8.0), ("param set NDO_L 0.2", 3.0),
