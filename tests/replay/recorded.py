@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import lzma
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -111,3 +112,33 @@ def modes(name: str, flavour: str) -> list[tuple[float, str, bool]]:
         if not out or out[-1][1:] != state:
             out.append((m._timestamp, *state))
     return out
+
+
+def refit_identification(name: str, amplitude_deg: float = 10.0) -> dict[str, tuple[Any, dict[str, Any]]]:
+    """Per axis: (the fit of the doublets cut from recording ``name``, the fit ``name``.live.toml says identify
+    made of them in flight)."""
+    import tomllib
+
+    from offboard.control.identify import fit_first_order
+    from offboard.service.identify import AXES, doublets
+
+    live = tomllib.loads((DATA / f"{name}.live.toml").read_text())["identification"]
+    signal, split_s, total_s = doublets(math.radians(amplitude_deg))
+    out: dict[str, tuple[Any, dict[str, Any]]] = {}
+    after = 0.0
+    for axis, axis_name in enumerate(AXES):
+        start, seg = doublet_train(excitation_rows(name, axis), after, signal, total_s)
+        fit = fit_first_order([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
+                              split_s=start / 1000.0 + split_s)
+        out[axis_name] = (fit, live[axis_name])
+        after = start + 1000 * total_s
+    return out
+
+
+def same_fit(fit: Any, live: dict[str, Any]) -> bool:
+    """The refit is the live one: sample count and delay exact, τ and gain to 0.1 %, check VAF to 0.001."""
+    return bool(
+        fit.samples == live["samples"] and abs(fit.delay_s - live["delay_s"]) < 1e-9
+        and abs(fit.tau_s / live["tau_s"] - 1) < 1e-3 and abs(fit.gain / live["gain"] - 1) < 1e-3
+        and abs(fit.vaf_check - live["vaf_check"]) < 1e-3
+    )

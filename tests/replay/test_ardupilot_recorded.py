@@ -8,14 +8,11 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 
 import pytest
 
-from offboard.control.identify import fit_first_order
-from offboard.service.identify import AXES, doublets
 from offboard.service.timing import SampleClock
-from tests.replay.recorded import DATA, OURS, attitude_stream, doublet_train, excitation_rows, frames, modes
+from tests.replay.recorded import DATA, OURS, attitude_stream, frames, modes, refit_identification, same_fit
 
 
 @pytest.mark.parametrize(("name", "asked_hz"), [("ap_stream_50hz", 50), ("ap_stream_100hz", 100),
@@ -33,22 +30,11 @@ def test_the_sample_clock_reads_each_real_ardupilot_stream_within_1_percent(name
 
 
 def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
-    live = tomllib.loads((DATA / "ap_identify.live.toml").read_text())["identification"]
-    signal, split_s, total_s = doublets(math.radians(10.0))
-    after = 0.0
-    for axis, name in enumerate(AXES):
-        start, seg = doublet_train(excitation_rows("ap_identify", axis), after, signal, total_s)
-        fit = fit_first_order([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
-                              split_s=start / 1000.0 + split_s)
-        want = live[name]
-        assert fit.samples == want["samples"]
-        assert fit.tau_s == pytest.approx(want["tau_s"], rel=1e-3), name
-        assert fit.delay_s == pytest.approx(want["delay_s"], abs=1e-9), name
-        assert fit.gain == pytest.approx(want["gain"], rel=1e-3), name
-        after = start + 1000 * total_s
+    fits = refit_identification("ap_identify")
+    for name, (fit, want) in fits.items():
+        assert same_fit(fit, want), (name, fit, want)
     # ArduCopter SITL's loops: roll and pitch ~14 ms + 26 ms, yaw ~20 times slower
-    assert live["yaw"]["tau_s"] > 10 * max(live["roll"]["tau_s"], live["pitch"]["tau_s"])
-
+    assert fits["yaw"][1]["tau_s"] > 10 * max(fits["roll"][1]["tau_s"], fits["pitch"][1]["tau_s"])
 
 def test_a_lost_link_keeps_the_last_setpoint_for_guid_timeout_then_levels_in_guided_nogps() -> None:
     """A relay dropped every datagram of the service: ArduCopter kept flying its last body-rate target for

@@ -10,16 +10,12 @@ facts predict, and sim-bridge's PX4 flavour must take the same ones.
 from __future__ import annotations
 
 import json
-import math
-import tomllib
 
 import pytest
 
-from offboard.control.identify import fit_first_order
 from offboard.link.flavours import PX4_OFFBOARD_LOSS_ACTIONS, PX4_RCL_ACTIONS
-from offboard.service.identify import AXES, doublets
 from offboard.service.timing import SampleClock
-from tests.replay.recorded import DATA, OURS, attitude_stream, doublet_train, excitation_rows, frames, modes
+from tests.replay.recorded import DATA, OURS, attitude_stream, frames, modes, refit_identification, same_fit
 
 
 @pytest.mark.parametrize(("name", "asked_hz"), [("px4_stream_50hz", 50), ("px4_stream_100hz", 100),
@@ -45,25 +41,11 @@ def test_the_sample_clock_reads_each_real_px4_stream_within_1_percent(name: str,
 def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
     """The doublets `offboard identify` flew on PX4, cut from the recording exactly as the service logged them
     live (the setpoints must be the doublet train, sample for sample), fitted again: the file it wrote."""
-    live = tomllib.loads((DATA / "px4_identify.live.toml").read_text())["identification"]
-    amp = math.radians(10.0)
-    signal, split_s, total_s = doublets(amp)
-    after = 0
-    for axis, name in enumerate(AXES):
-        rows = excitation_rows("px4_identify", axis)
-
-        start, seg = doublet_train(rows, after, signal, total_s)
-        fit = fit_first_order([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
-                              split_s=start / 1000.0 + split_s)
-        want = live[name]
-        assert fit.samples == want["samples"]
-        assert fit.tau_s == pytest.approx(want["tau_s"], rel=1e-3), name
-        assert fit.delay_s == pytest.approx(want["delay_s"], abs=1e-9), name
-        assert fit.gain == pytest.approx(want["gain"], rel=1e-3), name
-        assert fit.vaf_check == pytest.approx(want["vaf_check"], abs=1e-3), name
-        after = start + 1000 * total_s
+    fits = refit_identification("px4_identify")
+    for name, (fit, want) in fits.items():
+        assert same_fit(fit, want), (name, fit, want)
     # what PX4 SITL's loops are, for the record: roll and pitch ~55 ms + ~35 ms, yaw ~8 times slower
-    assert live["yaw"]["tau_s"] > 5 * max(live["roll"]["tau_s"], live["pitch"]["tau_s"])
+    assert fits["yaw"][1]["tau_s"] > 5 * max(fits["roll"][1]["tau_s"], fits["pitch"][1]["tau_s"])
 
 
 @pytest.mark.parametrize("name", ["px4_failsafe_default", "px4_failsafe_configured"])

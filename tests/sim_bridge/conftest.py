@@ -93,11 +93,12 @@ def set_px4_int_param(m: Any, name: str, value: int) -> None:
     assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == value
 
 
-def run_mavproxy(port: int, workdir: Path, commands: list[tuple[str, float]], modules: str = "param") -> str:
-    """Run MAVProxy headless on ``udpin:127.0.0.1:port``; once it has seen the vehicle, type ``commands``
-    (each then waiting its seconds) and return everything it printed."""
+def run_mavproxy(port: int, workdir: Path, commands: list[tuple[str, float]], modules: str = "param",
+                 master: str | None = None) -> str:
+    """Run MAVProxy headless on ``udpin:127.0.0.1:port`` (or ``master``); once it has seen the vehicle, type
+    ``commands`` (each then waiting its seconds) and return everything it printed."""
     proc = subprocess.Popen(
-        ["mavproxy.py", f"--master=udpin:127.0.0.1:{port}", f"--default-modules={modules}",
+        ["mavproxy.py", f"--master={master or f'udpin:127.0.0.1:{port}'}", f"--default-modules={modules}",
          f"--state-basedir={workdir}"],
         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=workdir,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},  # line by line, so we can see when it is ready

@@ -103,37 +103,6 @@ def set_autopilot_param(gcs: Gcs, name: str, value: float) -> None:
 
 def mavproxy(gcs_url: str, workdir: Path, commands: list[tuple[str, float]]) -> str:
     """MAVProxy headless on the autopilot's GCS link, typing ``commands`` (each then waiting its seconds)."""
-    import os
-    import subprocess
-    import threading
+    from tests.sim_bridge.conftest import run_mavproxy
 
-    proc = subprocess.Popen(
-        ["mavproxy.py", f"--master={gcs_url}", "--default-modules=param", f"--state-basedir={workdir}"],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=workdir,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    assert proc.stdin is not None and proc.stdout is not None
-    lines: list[str] = []
-    reader = threading.Thread(target=lambda: lines.extend(iter(proc.stdout.readline, "")), daemon=True)  # type: ignore[union-attr]
-    reader.start()
-    try:
-        deadline = time.monotonic() + 60.0
-        while not any("Detected vehicle" in ln for ln in lines):
-            seen = "".join(lines)
-            assert time.monotonic() < deadline and proc.poll() is None, f"MAVProxy did not see the vehicle:\n{seen}"
-            time.sleep(0.1)
-        for cmd, wait in [("set param_ftp 0", 0.2), *commands, ("exit", 0.0)]:
-            proc.stdin.write(cmd + "\n")
-            proc.stdin.flush()
-            time.sleep(wait)
-        proc.stdin.close()
-        proc.wait(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        reader.join(timeout=5)
-        if not proc.stdin.closed:
-            proc.stdin.close()
-        proc.stdout.close()
-    return "".join(lines)
+    return run_mavproxy(0, workdir, commands, master=gcs_url)
