@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import lzma
 import math
+import os
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +26,9 @@ def frames(name: str) -> Iterator[Any]:
     path = DATA.parent / ".cache" / f"{name}.tlog"  # pymavlink reads files: the decompressed copy is cached
     path.parent.mkdir(exist_ok=True)
     if not path.exists() or path.stat().st_size != len(raw):
-        path.write_bytes(raw)
+        part = path.with_suffix(f".{os.getpid()}.part")  # two test workers may decompress it at once
+        part.write_bytes(raw)
+        os.replace(part, path)
     m = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     try:
         while (msg := m.recv_match()) is not None:
