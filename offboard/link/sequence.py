@@ -2,8 +2,9 @@
 
 A sender numbers its frames per link (PX4 per MAVLink instance, whatever component it writes as; ArduPilot
 per channel), so the count is kept per sending system. A step back or a repeat (a reordered or duplicated
-frame) is no loss. A gap is no proof of a loss on the wire either: PX4 SITL numbers ~3.5 % of its frames
-and then does not send them (seen on the offboard link with the kernel dropping nothing, 2026-12-19).
+frame) is no loss. A gap is no proof of a loss on the wire either: PX4 SITL skips ~6 % of its sequence
+numbers (2164 in 36116 frames, gaps before 3.5 % of them) and sends nothing under them (its offboard link,
+the kernel dropping nothing, 2026-12-19).
 """
 
 from __future__ import annotations

@@ -334,8 +334,9 @@ def test_sample_clock_loss_told_with_a_duplicate_counts_for_the_next_sample() ->
 
 
 def test_sample_clock_a_sequence_gap_inside_a_short_gap_is_no_lost_sample() -> None:
-    """PX4 SITL numbers ~3.5 % of its frames and does not send them: a sequence gap inside an ordinary gap (here
-    PX4's 16 ms at 100 Hz) is kept in the rate — leaving them all out read PX4's 100.0 Hz as 102 Hz."""
+    """PX4 SITL skips ~6 % of its sequence numbers, sending nothing under them: a sequence gap inside an
+    ordinary gap (here PX4's 16 ms at 100 Hz) is kept in the rate — leaving them all out read PX4's 100.0 Hz as
+    102 Hz."""
     clock = SampleClock(0.01)
     gaps = [8, 12] * 10 + [16, 4]
     lost = {3: 1, 20: 2, 21: 1}  # on a 12, on the 16 and on the 4 ms gap after it
