@@ -33,7 +33,8 @@ def test_the_parameter_file_designs_with_margin_and_loads_in_the_service(tmp_pat
     out = offboard("design", "--params", str(EXAMPLES / "px4_sih_rates.toml"), "--output", "rates")
     assert out.returncode == 0, out.stderr
     margin = json.loads(out.stdout)["delay_margin"]
-    assert margin["samples"]["no_ndo"] > margin["predicted_samples"]  # the nominal loop has margin on its delay
+    # the nominal loop has margin on every axis' own delay
+    assert all(m > n for m, n in zip(margin["per_axis"]["no_ndo"], margin["predicted_samples"], strict=True))
     f = tmp_path / "px4_sih.params"
     exported = offboard("params", "export", "--params", str(EXAMPLES / "px4_sih_rates.toml"), "--output", "rates",
                         str(f))

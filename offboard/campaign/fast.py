@@ -35,7 +35,9 @@ TWO_PI = 2.0 * math.pi
 
 
 def supported(pset: ParamSet, sc: Scenario) -> bool:
-    return pset.attitude_filter_s == 0.0 and sc.disturbance in ("paper", "zero", "constant")
+    """Whether the vectorized loop can fly it: one design on all three axes, no attitude filter, a profile it knows."""
+    return (pset.yaw_design_spec is None and pset.attitude_filter_s == 0.0
+            and sc.disturbance in ("paper", "zero", "constant"))
 
 
 def group_key(pset_name: str, sc: Scenario) -> tuple[Any, ...]:
@@ -97,7 +99,10 @@ def run_batch(pset: ParamSet, scenarios: Sequence[Scenario], variant: str, metri
     N = len(scenarios)
     ts = sc0.ts_s
     n = sc0.n_samples
-    design = pset.design_at(ts)
+    designs = pset.design_at(ts)
+    if not designs.is_uniform:  # the vectorized loop holds one design for the three axes
+        raise ValueError("the fast engine flies one design on all three axes; this set has its own yaw design")
+    design = designs.roll
     spec = design.spec
     r1, r2, r3 = spec.rho
     b0 = spec.model_numerator

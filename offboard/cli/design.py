@@ -20,7 +20,7 @@ def add_parser(sub: Subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from offboard.control.margins import delay_margin
+    from offboard.control.margins import axis_delay_margins
     from offboard.control.params import load_param_set
     from offboard.service.modes import output_setup
 
@@ -30,19 +30,26 @@ def run(args: argparse.Namespace) -> int:
     model = output_setup(output, pset.inner_loop, design.ts_s, vehicle=pset.controller_vehicle).model
     summary = design.summary()
     n_max = 30
-    predicted = pset.inner_loop.delay_samples(design.ts_s) if output != "actuator" else 0
-    margins = {
-        src: delay_margin(design, model, source=src, n_max=n_max, predicted_samples=predicted)
+    predicted = pset.inner_loop.delay_samples(design.ts_s) if output != "actuator" else (0, 0, 0)
+    per_axis = {
+        src: axis_delay_margins(design, model, source=src, n_max=n_max, predicted_samples=predicted)
         for src in ("ndo", "none")
     }
+
+    def worst(ms: tuple[int | None, ...]) -> int | None:
+        return None if any(m is None for m in ms) else min(m for m in ms if m is not None)
+
+    margins = {k: worst(v) for k, v in per_axis.items()}
     summary["delay_margin"] = {
         "output": output,
         "note": f"largest command delay (samples) from which the loop on its own model still returns to rest; "
-        f"{n_max} means at least {n_max}; the predictor assumes predicted_samples ([inner_loop] delay_s)",
-        "predicted_samples": predicted,
+        f"{n_max} means at least {n_max}; the predictor assumes predicted_samples ([inner_loop] delay_s, "
+        "yaw_delay_s); samples/seconds: the worst axis, per_axis: roll, pitch, yaw",
+        "predicted_samples": list(predicted),
         "samples": {"ndo": margins["ndo"], "no_ndo": margins["none"]},
         "seconds": {k: (None if v is None else round(v * design.ts_s, 6)) for k, v in
                     (("ndo", margins["ndo"]), ("no_ndo", margins["none"]))},
+        "per_axis": {"ndo": list(per_axis["ndo"]), "no_ndo": list(per_axis["none"])},
     }
     print(json.dumps(summary, indent=2))
     return EXIT_OK

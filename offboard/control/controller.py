@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Literal, NamedTuple
 
 from offboard.control.attitude_filter import AttitudeFilter
-from offboard.control.design import ControllerDesign
+from offboard.control.design import AxisDesigns, ControllerDesign
 from offboard.control.errors import DesignError, ParameterError
 from offboard.control.model import PlantModel, Vec3
 from offboard.control.ndo import DisturbanceObserver
@@ -27,10 +27,13 @@ __all__ = [
     "AttitudeController",
     "AttitudeMeasurement",
     "ControlOutput",
+    "Delays",
     "DisturbanceSource",
+    "delays_of",
 ]
 
 DisturbanceSource = Literal["ndo", "none", "known"]
+Delays = tuple[int, int, int]
 _INF3: Vec3 = (math.inf, math.inf, math.inf)
 _TWO_PI = 2.0 * math.pi
 
@@ -62,6 +65,8 @@ class ControlOutput(NamedTuple):
 class AttitudeController:
     """Three-axis discrete NDO + I/O-linearizing controller of the paper.
 
+    ``design``: one :class:`ControllerDesign` for all three axes (the paper's case) or an
+    :class:`AxisDesigns`, one per axis (D15: a real autopilot's yaw loop is much slower than its roll loop).
     ``disturbance`` selects what the law uses for d̂: ``"ndo"`` (the paper's proposal),
     ``"none"`` (d̂ = 0, "without NDO") or ``"known"`` (the true disturbance is passed to
     :meth:`step`, "full information").
@@ -73,13 +78,14 @@ class AttitudeController:
         "_design",
         "_filter",
         "_g",
+        "_history",
         "_hold_zero",
         "_last_u",
         "_limits",
         "_match_u",
         "_model",
         "_ndo",
-        "_pending",
+        "_nmax",
         "_pre",
         "_rho",
         "_source",
@@ -89,52 +95,56 @@ class AttitudeController:
 
     def __init__(
         self,
-        design: ControllerDesign,
+        design: ControllerDesign | AxisDesigns,
         model: PlantModel,
         *,
         u_limit: Vec3 = _INF3,
         d_hat_bound_rad_s2: Vec3 = _INF3,
         disturbance: DisturbanceSource = "ndo",
-        delay_samples: int = 0,
+        delay_samples: int | Delays = 0,
         attitude_filter_s: float = 0.0,
     ) -> None:
-        """``delay_samples`` n > 0: the command reaches the loop below n samples late (link + autopilot);
-        the law then acts on the state predicted n samples ahead (a predictor, see :meth:`step`).
-        ``attitude_filter_s`` > 0: the measured angles pass a complementary filter with that time
-        constant before the law and the NDO see them (:mod:`offboard.control.attitude_filter`, D14)."""
-        if abs(design.ts_s - model.ts_s) > 1e-12 * design.ts_s:
+        """``delay_samples`` n > 0 (one for all axes, or roll, pitch, yaw): the command reaches the loop below
+        n samples late (link + autopilot); the law then acts on the state predicted n samples ahead (a
+        predictor, see :meth:`step`). ``attitude_filter_s`` > 0: the measured angles pass a complementary filter
+        with that time constant before the law and the NDO see them (:mod:`offboard.control.attitude_filter`, D14)."""
+        designs = AxisDesigns.of(design)
+        if abs(designs.ts_s - model.ts_s) > 1e-12 * designs.ts_s:
             raise DesignError(
-                f"design is stated at T = {design.ts_s} s but the model at {model.ts_s} s; "
+                f"design is stated at T = {designs.ts_s} s but the model at {model.ts_s} s; "
                 "re-discretize the design first (offboard.control.design.rediscretize)"
             )
         if any(not (lim > 0) for lim in u_limit):
             raise ParameterError(f"saturation limits must be > 0 (inf for none), got {u_limit!r}")
         if disturbance not in ("ndo", "none", "known"):
             raise ParameterError(f"disturbance source must be ndo, none or known, got {disturbance!r}")
-        if isinstance(delay_samples, bool) or not isinstance(delay_samples, int) or not 0 <= delay_samples <= 100:
-            raise ParameterError(f"delay must be 0..100 whole samples, got {delay_samples!r}")
-        self._delay = delay_samples
-        self._pending: deque[Vec3] = deque([(0.0, 0.0, 0.0)] * delay_samples)
-        ts = design.ts_s
-        self._design = design
+        delays = delays_of(delay_samples)
+        self._delay = delays
+        self._nmax = max(delays)
+        # the commands computed at k−nmax … k−1, oldest first (axis a's acting one is nmax − n_a from the left)
+        self._history: deque[Vec3] = deque([(0.0, 0.0, 0.0)] * self._nmax)
+        ts = designs.ts_s
+        self._design = designs
         self._model = model
         self._ts = ts
-        self._rho = design.spec.rho
-        self._b0 = design.spec.model_numerator
+        self._rho = tuple(d.spec.rho for d in designs.axes)
+        b0 = [d.spec.model_numerator for d in designs.axes]
+        self._b0: Vec3 = (b0[0], b0[1], b0[2])
         self._g = model.g
         self._u_limit = u_limit
         self._source = disturbance
         bound = tuple(b * ts * ts for b in d_hat_bound_rad_s2)
-        self._ndo = DisturbanceObserver(design.spec.ndo_gain, bound)  # type: ignore[arg-type]
-        self._pre = PreController(design)
+        gains = [d.spec.ndo_gain for d in designs.axes]
+        self._ndo = DisturbanceObserver((gains[0], gains[1], gains[2]), bound)  # type: ignore[arg-type]
+        self._pre = PreController(designs)
         self._hold_zero = (False, False, False)
         self._filter = AttitudeFilter(attitude_filter_s, ts)
         self._last_u: Vec3 | None = None  # the last command applied (for a bumpless retune)
         self._match_u: Vec3 | None = None  # set by retuned(): the next step continues from this command
-        self._limits = (u_limit, d_hat_bound_rad_s2, disturbance, delay_samples, attitude_filter_s)
+        self._limits = (u_limit, d_hat_bound_rad_s2, disturbance, delays, attitude_filter_s)
 
     @property
-    def design(self) -> ControllerDesign:
+    def design(self) -> AxisDesigns:
         return self._design
 
     @property
@@ -150,8 +160,13 @@ class AttitudeController:
         return self._ndo
 
     @property
-    def delay_samples(self) -> int:
+    def delay_samples(self) -> Delays:
+        """The delay the predictor assumes per axis (roll, pitch, yaw), in samples."""
         return self._delay
+
+    @property
+    def disturbance(self) -> DisturbanceSource:
+        return self._source
 
     @property
     def attitude_filter(self) -> AttitudeFilter:
@@ -163,7 +178,7 @@ class AttitudeController:
         self._filter.reset()
         self._ndo.reset()
         self._pre.reset()
-        self._pending = deque([(0.0, 0.0, 0.0)] * self._delay)
+        self._history = deque([(0.0, 0.0, 0.0)] * self._nmax)
         self._last_u = None
         self._match_u = None
 
@@ -177,22 +192,22 @@ class AttitudeController:
         """
         self._ndo.reset()
         self._filter.reset()
-        k = sum(self._rho) / self._b0
         ang = meas.euler_rad
         if not all(math.isfinite(a) for a in ang):
             self._pre.reset()
             return
-        self._pre.preload((k * ang[0], k * ang[1], k * ang[2]))
+        k = [sum(self._rho[a]) / self._b0[a] for a in range(3)]
+        self._pre.preload((k[0] * ang[0], k[1] * ang[1], k[2] * ang[2]))
 
     def retuned(
         self,
-        design: ControllerDesign | None = None,
+        design: ControllerDesign | AxisDesigns | None = None,
         model: PlantModel | None = None,
         *,
         u_limit: Vec3 | None = None,
         d_hat_bound_rad_s2: Vec3 | None = None,
         disturbance: DisturbanceSource | None = None,
-        delay_samples: int | None = None,
+        delay_samples: int | Delays | None = None,
         attitude_filter_s: float | None = None,
     ) -> AttitudeController:
         """A controller with some of this one's design changed, taking over its state bumplessly.
@@ -202,8 +217,9 @@ class AttitudeController:
         per-step units carry over), the attitude filter and the commands on their way (the newest n of
         them for a new delay of n). At its first step it solves eq. (24) backwards for the v that gives
         the last command under the *new* law and model, and sets the pre-controller's integrator so that
-        its output is that v: the command does not jump, whatever changed (bumpless transfer); the new
-        dynamics take over from there. Unchanged arguments keep this controller's values.
+        its output is that v: the command does not jump, whatever changed (bumpless transfer) — the NDO
+        switched on or off included; the new dynamics take over from there. Unchanged arguments keep this
+        controller's values.
         """
         design = design or self._design
         model = model or self._model
@@ -217,14 +233,14 @@ class AttitudeController:
             delay_samples=old_delay if delay_samples is None else delay_samples,
             attitude_filter_s=old_filter if attitude_filter_s is None else attitude_filter_s,
         )
-        if abs(design.ts_s - self._ts) > 1e-12 * self._ts:
+        if abs(new._ts - self._ts) > 1e-12 * self._ts:
             raise DesignError("the sampling time cannot change by a retune; build a new controller")
         new._ndo.take_state(self._ndo)
         new._filter.take_state(self._filter)
-        old = list(self._pending)
-        n = new._delay
+        old = list(self._history)
+        n = new._nmax
         fill = old[0] if old else (self._last_u or (0.0, 0.0, 0.0))
-        new._pending = deque(([fill] * max(0, n - len(old)) + old)[-n:] if n else [])
+        new._history = deque(([fill] * max(0, n - len(old)) + old)[-n:] if n else [])
         new._last_u = self._last_u
         new._match_u = self._last_u
         return new
@@ -267,28 +283,39 @@ class AttitudeController:
 
         f = self._model.f(x1, x2, meas.omega_r_rad_s)
         f_meas = f
-        if self._delay:
-            # Predictor: the command computed now acts n samples from now, so the law (24) and the
-            # pre-controller act on Ξ(k+n), Ξ(k+n+1), propagated from the measurement through the
-            # model with the n commands already on their way (and d̂); the NDO keeps comparing the
-            # measurement with the command that is acting now (queued n samples ago).
+        nmax = self._nmax
+        hist = self._history
+        if nmax:
+            # Predictor: the command computed now acts n_a samples from now on axis a, so the law (24) and the
+            # pre-controller act on Ξ(k+n_a), Ξ(k+n_a+1), propagated from the measurement through the model with
+            # the commands already on their way (and d̂); the NDO keeps comparing the measurement with the
+            # command that is acting now (computed n_a samples ago). An axis already predicted far enough holds
+            # its newest command for the others (it matters only where the model couples the axes).
+            n = self._delay
             g0 = self._g
-            for u_old in self._pending:
+            p1, p2, pf = list(x1), list(x2), list(f)
+            for j in range(nmax):
+                u_j = [hist[nmax - n[a] + j][a] if j < n[a] else hist[-1][a] for a in range(3)]
                 x1, x2 = x2, (
-                    f[0] + g0[0] * u_old[0] + d_hat[0],
-                    f[1] + g0[1] * u_old[1] + d_hat[1],
-                    f[2] + g0[2] * u_old[2] + d_hat[2],
+                    f[0] + g0[0] * u_j[0] + d_hat[0],
+                    f[1] + g0[1] * u_j[1] + d_hat[1],
+                    f[2] + g0[2] * u_j[2] + d_hat[2],
                 )
                 f = self._model.f(x1, x2, meas.omega_r_rad_s)
+                for a in range(3):
+                    if n[a] == j + 1:
+                        p1[a], p2[a], pf[a] = x1[a], x2[a], f[a]
+            x1, x2, f = (p1[0], p1[1], p1[2]), (p2[0], p2[1], p2[2]), (pf[0], pf[1], pf[2])
             error = (reference_rad[0] - x1[0], reference_rad[1] - x1[1], reference_rad[2] - x1[2])
-        r1, r2, r3 = self._rho
+        rho = self._rho
         b0 = self._b0
         g = self._g
         if self._match_u is not None:  # first step after a retune: continue from the last command
             um = self._match_u
             self._match_u = None
             v_match = tuple(
-                (um[a] * g[a] * r1 + r1 * (f[a] + d_hat[a]) + r2 * x2[a] + r3 * x1[a]) / b0 for a in range(3)
+                (um[a] * g[a] * rho[a][0] + rho[a][0] * (f[a] + d_hat[a]) + rho[a][1] * x2[a] + rho[a][2] * x1[a])
+                / b0[a] for a in range(3)
             )
             if all(math.isfinite(x) for x in v_match):
                 self._pre.match_output(error, (v_match[0], v_match[1], v_match[2]))
@@ -298,10 +325,11 @@ class AttitudeController:
         u = [0.0, 0.0, 0.0]
         sat = [False, False, False]
         hold = [False, False, False]
-        int_sign = self._pre.integrator_gain * b0  # sign of ∂u/∂I up to g·ρ1
+        ki = self._pre.integrator_gain  # ∂v/∂I per axis
         for a in range(3):
+            r1, r2, r3 = rho[a]
             # eq. (24)
-            ud = (b0 * v[a] - r1 * (f[a] + d_hat[a]) - r2 * x2[a] - r3 * x1[a]) / (g[a] * r1)
+            ud = (b0[a] * v[a] - r1 * (f[a] + d_hat[a]) - r2 * x2[a] - r3 * x1[a]) / (g[a] * r1)
             u_dem[a] = ud
             la = lim[a]
             if ud > la:
@@ -314,15 +342,18 @@ class AttitudeController:
                 u[a] = ud
             if sat[a]:
                 # Anti-windup: do not integrate in the direction that deepens the saturation.
-                du_di = int_sign / (g[a] * r1)
+                du_di = ki[a] * b0[a] / (g[a] * r1)
                 hold[a] = du_di * error[a] * ud > 0.0
         if not (math.isfinite(u_dem[0]) and math.isfinite(u_dem[1]) and math.isfinite(u_dem[2])):
             return self._invalid(error)
         u_applied = (u[0], u[1], u[2])
         self._last_u = u_applied
-        if self._delay:
-            self._pending.append(u_applied)
-            self._ndo.record(f_meas, g, self._pending.popleft())  # what acts on the vehicle now
+        if nmax:
+            n = self._delay
+            acting = tuple(u_applied[a] if n[a] == 0 else hist[nmax - n[a]][a] for a in range(3))
+            hist.append(u_applied)
+            hist.popleft()
+            self._ndo.record(f_meas, g, (acting[0], acting[1], acting[2]))  # what acts on the vehicle now
             measured_error = (reference_rad[0] - ang_wrapped[0], reference_rad[1] - ang_wrapped[1],
                               reference_rad[2] - ang_wrapped[2])
         else:
@@ -343,3 +374,11 @@ class AttitudeController:
         zero = (0.0, 0.0, 0.0)
         self._ndo.forget()
         return ControlOutput(zero, zero, zero, self._ndo.estimate, self._hold_zero, error, False)
+
+
+def delays_of(value: int | Delays) -> Delays:
+    vals = (value, value, value) if isinstance(value, int) and not isinstance(value, bool) else value
+    if (not isinstance(vals, tuple) or len(vals) != 3
+            or any(isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 100 for n in vals)):
+        raise ParameterError(f"delay must be 0..100 whole samples (one, or roll, pitch, yaw), got {value!r}")
+    return (vals[0], vals[1], vals[2])

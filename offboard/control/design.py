@@ -30,6 +30,8 @@ from offboard.control.errors import DesignError, ParameterError
 from offboard.control.stability import jury_stable, map_pole, quadratic_roots
 
 __all__ = [
+    "AXIS_NAMES",
+    "AxisDesigns",
     "ControllerDesign",
     "DesignSpec",
     "PreControllerForm",
@@ -38,6 +40,7 @@ __all__ = [
 ]
 
 PreControllerForm = Literal["matched", "printed"]
+AXIS_NAMES = ("roll", "pitch", "yaw")
 
 _ROOT_TOL = 1e-9
 
@@ -356,3 +359,53 @@ def rediscretize(spec: DesignSpec, ts_s: float) -> DesignSpec:
         model_numerator=b0,
         closed_loop_numerator=n_c,
     )
+
+
+@dataclass(frozen=True, slots=True)
+class AxisDesigns:
+    """One :class:`ControllerDesign` per axis (roll, pitch, yaw), all at one sampling time.
+
+    The paper designs one loop for all three axes; a real autopilot's yaw loop is several times slower
+    than its roll loop (notes.md §2: PX4 τ 438 ms against 58 ms), so yaw gets its own poles
+    (docs/paper-decisions.md, D15). ``uniform`` is the paper's case.
+    """
+
+    roll: ControllerDesign
+    pitch: ControllerDesign
+    yaw: ControllerDesign
+
+    def __post_init__(self) -> None:
+        ts = self.roll.ts_s
+        if any(abs(d.ts_s - ts) > 1e-12 * ts for d in (self.pitch, self.yaw)):
+            raise DesignError("the three axes' designs must be stated at one sampling time")
+
+    @classmethod
+    def uniform(cls, design: ControllerDesign) -> AxisDesigns:
+        return cls(design, design, design)
+
+    @classmethod
+    def of(cls, design: ControllerDesign | AxisDesigns) -> AxisDesigns:
+        return design if isinstance(design, AxisDesigns) else cls.uniform(design)
+
+    @property
+    def axes(self) -> tuple[ControllerDesign, ControllerDesign, ControllerDesign]:
+        return (self.roll, self.pitch, self.yaw)
+
+    @property
+    def ts_s(self) -> float:
+        return self.roll.ts_s
+
+    @property
+    def is_uniform(self) -> bool:
+        return self.roll.spec == self.pitch.spec == self.yaw.spec
+
+    def __getitem__(self, axis: int) -> ControllerDesign:
+        return self.axes[axis]
+
+    def summary(self) -> dict[str, Any]:
+        """Roll's design as plain data, and a ``yaw`` (and ``pitch``) entry where that axis differs."""
+        out = self.roll.summary()
+        for name, d in (("pitch", self.pitch), ("yaw", self.yaw)):
+            if d.spec != self.roll.spec:
+                out[name] = d.summary()
+        return out

@@ -16,55 +16,114 @@ import math
 from collections import deque
 from typing import Literal
 
-from offboard.control.controller import AttitudeController, AttitudeMeasurement
-from offboard.control.design import ControllerDesign
+from offboard.control.controller import AttitudeController, AttitudeMeasurement, Delays, delays_of
+from offboard.control.design import AxisDesigns, ControllerDesign
 from offboard.control.model import PlantModel, Vec3
 
-__all__ = ["decays_with_delay", "delay_margin"]
+__all__ = ["axis_decays_with_delay", "axis_delay_margins", "decays_with_delay", "delay_margin"]
 
 Source = Literal["ndo", "none"]
 START_RAD = 0.1
 
 
-def decays_with_delay(
-    design: ControllerDesign,
+def axis_decays_with_delay(
+    design: ControllerDesign | AxisDesigns,
     model: PlantModel,
-    delay_samples: int,
+    delay_samples: int | Delays,
     *,
     source: Source = "ndo",
     samples: int = 4000,
-    predicted_samples: int = 0,
-) -> bool:
-    """True if the loop with the command applied ``delay_samples`` late returns to rest from 0.1 rad;
-    ``predicted_samples``: the delay the controller's predictor assumes (0: none)."""
+    predicted_samples: int | Delays = 0,
+) -> tuple[bool, bool, bool]:
+    """Per axis: True if that axis, with the command applied ``delay_samples`` late, returns to rest from
+    0.1 rad; ``predicted_samples``: the delay the controller's predictor assumes (0: none). An axis that blows
+    up is failed and held at rest from then on, so that it does not fail the others with it (the controller
+    still sees it: on a coupled model the others' verdict is then the one with that axis at rest)."""
     ctl = AttitudeController(design, model, disturbance=source, delay_samples=predicted_samples)
-    ts = design.ts_s
+    actual = delays_of(delay_samples)
+    ts = ctl.ts_s
     x1: Vec3 = (START_RAD, START_RAD, START_RAD)  # Ξ(k)
     x2: Vec3 = x1  # Ξ(k+1): at rest
-    pending: deque[Vec3] = deque([(0.0, 0.0, 0.0)] * delay_samples)
+    lines = [deque([0.0] * n) for n in actual]
     window = samples // 5
-    early = late = 0.0
+    early = [0.0, 0.0, 0.0]
+    late = [0.0, 0.0, 0.0]
+    blown = [False, False, False]
     g = model.g
     for k in range(samples):
         rate = ((x2[0] - x1[0]) / ts, (x2[1] - x1[1]) / ts, (x2[2] - x1[2]) / ts)
         out = ctl.step(AttitudeMeasurement(x1, rate))
-        pending.append(out.u)
-        u = pending.popleft()
+        u = [0.0, 0.0, 0.0]
+        for a in range(3):
+            lines[a].append(out.u[a])
+            u[a] = lines[a].popleft()
         f = model.f(x1, x2, 0.0)
-        x3 = (f[0] + g[0] * u[0], f[1] + g[1] * u[1], f[2] + g[2] * u[2])
-        x1, x2 = x2, x3
-        size = max(abs(x) for x in x2)
-        if not math.isfinite(size) or size > 1e3:
-            return False
-        if k < window:
-            early = max(early, size)
-        elif k >= samples - window:
-            late = max(late, size)
-    return late < 1e-3 * max(early, START_RAD)
+        x3 = [f[0] + g[0] * u[0], f[1] + g[1] * u[1], f[2] + g[2] * u[2]]
+        x1n = list(x2)
+        for a in range(3):
+            if blown[a] or not (math.isfinite(x3[a]) and abs(x3[a]) <= 1e3):
+                blown[a] = True  # this axis failed: held at rest so that it cannot drag the others along
+                x3[a] = x1n[a] = 0.0
+        x1, x2 = (x1n[0], x1n[1], x1n[2]), (x3[0], x3[1], x3[2])
+        if all(blown):
+            return (False, False, False)
+        for a in range(3):
+            size = abs(x2[a])
+            if k < window:
+                early[a] = max(early[a], size)
+            elif k >= samples - window:
+                late[a] = max(late[a], size)
+    ok = [not blown[a] and late[a] < 1e-3 * max(early[a], START_RAD) for a in range(3)]
+    return (ok[0], ok[1], ok[2])
+
+
+def decays_with_delay(
+    design: ControllerDesign | AxisDesigns,
+    model: PlantModel,
+    delay_samples: int | Delays,
+    *,
+    source: Source = "ndo",
+    samples: int = 4000,
+    predicted_samples: int | Delays = 0,
+) -> bool:
+    """True if the loop with the command applied ``delay_samples`` late returns to rest from 0.1 rad on every
+    axis; ``predicted_samples``: the delay the controller's predictor assumes (0: none)."""
+    return all(axis_decays_with_delay(design, model, delay_samples, source=source, samples=samples,
+                                      predicted_samples=predicted_samples))
+
+
+def axis_delay_margins(
+    design: ControllerDesign | AxisDesigns,
+    model: PlantModel,
+    *,
+    source: Source = "ndo",
+    n_max: int = 30,
+    samples: int = 4000,
+    predicted_samples: int | Delays = 0,
+) -> tuple[int | None, int | None, int | None]:
+    """Per axis, the largest actual delay n ≤ ``n_max`` (samples) such that every delay from the predicted one up
+    to n decays on that axis (the predictor assuming ``predicted_samples``); None where even the assumed delay
+    does not. All axes are delayed by the same number of samples beyond what each one predicts."""
+    predicted = delays_of(predicted_samples)
+    margins: list[int | None] = [None, None, None]
+    alive = [True, True, True]
+    for extra in range(0, n_max - min(predicted) + 1):
+        actual = tuple(min(p + extra, n_max) for p in predicted)
+        ok = axis_decays_with_delay(design, model, actual, source=source, samples=samples,  # type: ignore[arg-type]
+                                    predicted_samples=predicted)
+        for a in range(3):
+            if alive[a] and predicted[a] + extra <= n_max:
+                if ok[a]:
+                    margins[a] = predicted[a] + extra
+                else:
+                    alive[a] = False
+        if not any(alive[a] and predicted[a] + extra < n_max for a in range(3)):
+            break
+    return (margins[0], margins[1], margins[2])
 
 
 def delay_margin(
-    design: ControllerDesign,
+    design: ControllerDesign | AxisDesigns,
     model: PlantModel,
     *,
     source: Source = "ndo",

@@ -24,22 +24,25 @@ __all__ = ["DisturbanceObserver"]
 
 
 class DisturbanceObserver:
-    """Three-axis NDO with gain L (eq. 14) and an optional bound on |d̂| (model units, rad/step²)."""
+    """Three-axis NDO with gain L (eq. 14; one for all axes or one per axis) and an optional bound on |d̂|
+    (model units, rad/step²)."""
 
     __slots__ = ("_bound", "_d_hat", "_gain", "_pred")
 
-    def __init__(self, gain: float, bound: Vec3 = (math.inf, math.inf, math.inf)) -> None:
-        if not (math.isfinite(gain) and abs(1.0 - gain) < 1.0):
+    def __init__(self, gain: float | Vec3, bound: Vec3 = (math.inf, math.inf, math.inf)) -> None:
+        gains = (gain, gain, gain) if isinstance(gain, int | float) else tuple(gain)
+        if len(gains) != 3 or not all(math.isfinite(x) and abs(1.0 - x) < 1.0 for x in gains):
             raise DesignError(f"NDO gain L = {gain!r} must satisfy |1 − L| < 1 (eq. 18)")
         if any(not b > 0 for b in bound):
             raise DesignError(f"NDO bound must be > 0 on every axis, got {bound!r}")
-        self._gain = gain
+        self._gain: Vec3 = (float(gains[0]), float(gains[1]), float(gains[2]))
         self._bound = bound
         self._d_hat: list[float] = [0.0, 0.0, 0.0]
         self._pred: Vec3 | None = None
 
     @property
-    def gain(self) -> float:
+    def gain(self) -> Vec3:
+        """L per axis."""
         return self._gain
 
     @property
@@ -63,7 +66,7 @@ class DisturbanceObserver:
             L = self._gain
             d = self._d_hat
             for i in range(3):
-                raw = (1.0 - L) * d[i] + L * (x2_now[i] - pred[i])
+                raw = (1.0 - L[i]) * d[i] + L[i] * (x2_now[i] - pred[i])
                 b = self._bound[i]
                 if raw > b:
                     raw = b

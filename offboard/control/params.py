@@ -7,7 +7,8 @@ A parameter file has these tables (see params/paper.toml for a commented example
                    value (Sec. VI: 0.8) —, ``ts_s``, the sampling time to run at, and
                    ``bumpless_start`` (preload the integrator from the first measurement) and
                    ``attitude_filter_s``, the complementary filter on the measured attitude (0 = off; D14).
-* ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles.
+* ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles, for every axis;
+                   ``[design.yaw]`` overrides any of its keys for yaw alone (D15).
 * ``[limits]``     ``saturation`` per channel (N, N, N·m; 0 = none) and ``d_hat_bound_rad_s2``.
 * ``[scenario]``   the offline experiment (read by :mod:`offboard.experiments.scenario`).
 * ``[inner_loop]`` the autopilot's loops under ``rates`` / ``attitude`` output (:class:`InnerLoopConfig`).
@@ -27,7 +28,7 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
-from offboard.control.design import ControllerDesign, DesignSpec, design_controller, rediscretize
+from offboard.control.design import AxisDesigns, DesignSpec, design_controller, rediscretize
 from offboard.control.errors import ControlError, ParameterError
 from offboard.control.model import Vec3
 from offboard.control.vehicle import VehicleParams
@@ -116,10 +117,18 @@ class InnerLoopConfig:
     rate_limit_rad_s: float = _RATE_LIMIT
     tilt_limit_rad: float = _TILT_LIMIT
     delay_s: float = 0.0  # from our command to the loop below acting on it: the predictor's delay
+    yaw_delay_s: float | None = None  # yaw's, where it differs (PX4: 100+ ms against 36 ms for roll)
 
-    def delay_samples(self, ts_s: float) -> int:
-        """The delay in whole samples at sampling time ``ts_s`` (what the controller's predictor assumes)."""
-        return round(self.delay_s / ts_s)
+    @property
+    def delays_s(self) -> Vec3:
+        """The predictor's delay per axis (roll, pitch, yaw), s."""
+        yaw = self.delay_s if self.yaw_delay_s is None else self.yaw_delay_s
+        return (self.delay_s, self.delay_s, yaw)
+
+    def delay_samples(self, ts_s: float) -> tuple[int, int, int]:
+        """The delay per axis in whole samples at sampling time ``ts_s`` (what the controller's predictor assumes)."""
+        d = self.delays_s
+        return (round(d[0] / ts_s), round(d[1] / ts_s), round(d[2] / ts_s))
 
     @classmethod
     def from_tau_and_gain(cls, tau_s: float, att_gain: float, **kw: Any) -> InnerLoopConfig:
@@ -154,8 +163,10 @@ class InnerLoopConfig:
         if tilt_deg >= 80.0:
             raise ParameterError(f"{t}.tilt_limit_deg must be < 80, got {tilt_deg!r}")
         delay = data.pop("delay_s", 0.0)
-        if isinstance(delay, bool) or not isinstance(delay, int | float) or not 0.0 <= delay <= 0.5:
-            raise ParameterError(f"{t}.delay_s must be in [0, 0.5] s, got {delay!r}")
+        yaw_delay = data.pop("yaw_delay_s", None)
+        for key, d in (("delay_s", delay), ("yaw_delay_s", 0.0 if yaw_delay is None else yaw_delay)):
+            if isinstance(d, bool) or not isinstance(d, int | float) or not 0.0 <= d <= 0.5:
+                raise ParameterError(f"{t}.{key} must be in [0, 0.5] s, got {d!r}")
         if data:
             raise ParameterError(f"{t}: unknown key(s) {', '.join(sorted(data))}")
         return cls(
@@ -166,6 +177,7 @@ class InnerLoopConfig:
             rate_limit_rad_s=rate_lim,
             tilt_limit_rad=math.radians(tilt_deg),
             delay_s=float(delay),
+            yaw_delay_s=None if yaw_delay is None else float(yaw_delay),
         )
 
 
@@ -180,21 +192,30 @@ class ParamSet:
     knowledge_factor: float
     ts_s: float
     bumpless_start: bool
-    design_spec: DesignSpec
+    design_spec: DesignSpec  # every axis', or roll's and pitch's where yaw has its own
     limits: LimitsConfig
     inner_loop: InnerLoopConfig = field(default_factory=InnerLoopConfig)
     attitude_filter_s: float = 0.0  # complementary filter on the measured attitude, s (0 = off; D14)
     scenario: Mapping[str, Any] = field(default_factory=dict)
     interpretation: Mapping[str, Any] = field(default_factory=dict)
+    yaw_design_spec: DesignSpec | None = None  # ``[design.yaw]``: yaw's own design (D15)
 
     @property
     def controller_vehicle(self) -> VehicleParams:
         """The vehicle the controller believes in (knowledge_factor × true values)."""
         return self.vehicle.scaled(self.knowledge_factor)
 
-    def design_at(self, ts_s: float | None = None) -> ControllerDesign:
-        """The design carried to ``ts_s`` (default: this set's ``ts_s``) and checked."""
-        return design_controller(rediscretize(self.design_spec, ts_s or self.ts_s))
+    def design_at(self, ts_s: float | None = None) -> AxisDesigns:
+        """The design of each axis carried to ``ts_s`` (default: this set's ``ts_s``) and checked."""
+        ts = ts_s or self.ts_s
+        tilt = design_controller(rediscretize(self.design_spec, ts))
+        if self.yaw_design_spec is None:
+            return AxisDesigns.uniform(tilt)
+        try:
+            yaw = design_controller(rediscretize(self.yaw_design_spec, ts))
+        except ControlError as exc:
+            raise type(exc)(f"design.yaw: {exc}") from None
+        return AxisDesigns(tilt, tilt, yaw)
 
 
 def _presets() -> Traversable:
@@ -259,6 +280,27 @@ def load_param_set(name_or_path: str | Path) -> ParamSet:
         raise type(exc)(f"{path}: {exc}") from None
 
 
+_POLE_FORM = frozenset({"model_poles_rad_s", "closed_loop_poles_rad_s", "ndo_pole_rad_s", "rho1"})
+_COEFF_FORM = frozenset({"rho", "closed_loop_den", "ndo_gain", "closed_loop_numerator"})
+
+
+def _yaw_spec(base: Mapping[str, Any], override: Any) -> DesignSpec:
+    """``[design.yaw]``: the base design with the keys yaw gives replaced. A key of the other form (poles for a
+    coefficient base, or the reverse) drops the base's form entirely: yaw then states its own design whole."""
+    if not isinstance(override, Mapping):
+        raise ParameterError("design.yaw must be a table ([design.yaw])")
+    merged = dict(base)
+    if _POLE_FORM & set(override) and not _POLE_FORM & set(base):
+        merged = {k: v for k, v in merged.items() if k not in _COEFF_FORM}
+    elif _COEFF_FORM & set(override) and not _COEFF_FORM & set(base):
+        merged = {k: v for k, v in merged.items() if k not in _POLE_FORM}
+    merged.update(override)
+    try:
+        return DesignSpec.from_mapping(merged)
+    except ControlError as exc:
+        raise type(exc)(f"design.yaw: {str(exc).removeprefix('design: ').removeprefix('design.')}") from None
+
+
 def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSet:
     known = {
         "name", "description", "vehicle", "controller", "design", "limits", "inner_loop", "scenario",
@@ -272,7 +314,10 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
     vehicle = VehicleParams.from_mapping(raw.get("vehicle", {}))
     ctl = dict(raw.get("controller", {}))
     knowledge = ctl.pop("knowledge_factor", 1.0)
-    spec = DesignSpec.from_mapping(raw["design"])
+    design_raw = dict(raw["design"])
+    yaw_raw = design_raw.pop("yaw", None)
+    spec = DesignSpec.from_mapping(design_raw)
+    yaw_spec = None if yaw_raw is None else _yaw_spec(design_raw, yaw_raw)
     ts = ctl.pop("ts_s", spec.ts_s)
     bumpless = ctl.pop("bumpless_start", False)
     att_filter = ctl.pop("attitude_filter_s", 0.0)
@@ -307,6 +352,7 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
         attitude_filter_s=float(att_filter),
         scenario=dict(raw.get("scenario", {})),
         interpretation=dict(raw.get("interpretation", {})),
+        yaw_design_spec=yaw_spec,
     )
     pset.design_at()  # refuse an unusable design at load time
     return pset

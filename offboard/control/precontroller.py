@@ -14,34 +14,39 @@ saturation (conditional integration, as PX4's rate controller does).
 
 from __future__ import annotations
 
-from offboard.control.design import ControllerDesign
+from offboard.control.design import AxisDesigns, ControllerDesign
 from offboard.control.model import Vec3
 
 __all__ = ["PreController"]
 
 
+def _v3(x: list[float]) -> Vec3:
+    return (x[0], x[1], x[2])
+
+
 class PreController:
-    """Three-axis pre-controller sharing one design."""
+    """Three-axis pre-controller, one design per axis (a single design: the same on all three)."""
 
     __slots__ = ("_c_int", "_c_pole", "_gain", "_int", "_lag", "_pole")
 
-    def __init__(self, design: ControllerDesign) -> None:
-        self._gain = design.precontroller_gain
-        self._pole = design.precontroller_pole
-        self._c_int = design.c_int
-        self._c_pole = design.c_pole
+    def __init__(self, design: ControllerDesign | AxisDesigns) -> None:
+        axes = AxisDesigns.of(design).axes
+        self._gain = [d.precontroller_gain for d in axes]
+        self._pole = [d.precontroller_pole for d in axes]
+        self._c_int = [d.c_int for d in axes]
+        self._c_pole = [d.c_pole for d in axes]
         self._int = [0.0, 0.0, 0.0]
         self._lag = [0.0, 0.0, 0.0]
 
     @property
     def integrator(self) -> Vec3:
-        i = self._int
-        return (i[0], i[1], i[2])
+        return _v3(self._int)
 
     @property
-    def integrator_gain(self) -> float:
-        """∂v/∂I = K·c_int: how the integrator state moves v."""
-        return self._gain * self._c_int
+    def integrator_gain(self) -> Vec3:
+        """∂v/∂I = K·c_int per axis: how the integrator state moves v."""
+        g, c = self._gain, self._c_int
+        return (g[0] * c[0], g[1] * c[1], g[2] * c[2])
 
     def reset(self) -> None:
         self._int = [0.0, 0.0, 0.0]
@@ -50,8 +55,8 @@ class PreController:
     def preload(self, v_hold: Vec3) -> None:
         """Bumpless start: set the states as if the loop had long been at rest with v = ``v_hold``
         and zero error (I = v/(K·c_int), P = 0)."""
-        ki = self._gain * self._c_int
-        self._int = [v_hold[0] / ki, v_hold[1] / ki, v_hold[2] / ki]
+        ki = self.integrator_gain
+        self._int = [v_hold[0] / ki[0], v_hold[1] / ki[1], v_hold[2] / ki[2]]
         self._lag = [0.0, 0.0, 0.0]
 
     def match_output(self, error: Vec3, v: Vec3) -> None:
@@ -59,16 +64,16 @@ class PreController:
         retune); the second pole's state is kept."""
         K, ci, cp = self._gain, self._c_int, self._c_pole
         for a in range(3):
-            self._int[a] = (v[a] / K - error[a] - cp * self._lag[a]) / ci
+            self._int[a] = (v[a] / K[a] - error[a] - cp[a] * self._lag[a]) / ci[a]
 
     def output(self, error: Vec3) -> Vec3:
         """v(k) from e(k) and the current states (does not advance them)."""
         K, ci, cp = self._gain, self._c_int, self._c_pole
         i, p = self._int, self._lag
         return (
-            K * (error[0] + ci * i[0] + cp * p[0]),
-            K * (error[1] + ci * i[1] + cp * p[1]),
-            K * (error[2] + ci * i[2] + cp * p[2]),
+            K[0] * (error[0] + ci[0] * i[0] + cp[0] * p[0]),
+            K[1] * (error[1] + ci[1] * i[1] + cp[1] * p[1]),
+            K[2] * (error[2] + ci[2] * i[2] + cp[2] * p[2]),
         )
 
     def advance(self, error: Vec3, hold_integrator: tuple[bool, bool, bool] = (False, False, False)) -> None:
@@ -78,4 +83,4 @@ class PreController:
             e = error[a]
             if not hold_integrator[a]:
                 self._int[a] += e
-            self._lag[a] = pole * self._lag[a] + e
+            self._lag[a] = pole[a] * self._lag[a] + e

@@ -7,7 +7,7 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
-from offboard.control.design import ControllerDesign
+from offboard.control.design import AxisDesigns
 from offboard.control.params import ParamSet
 from offboard.experiments.metrics import AXES, axis_metrics
 from offboard.experiments.runner import VARIANTS, Trace, run_variant
@@ -20,7 +20,7 @@ __all__ = ["ExperimentResult", "run_experiment"]
 class ExperimentResult:
     pset: ParamSet
     scenario: Scenario
-    design: ControllerDesign
+    design: AxisDesigns
     traces: dict[str, Trace]
 
     def metrics(self) -> dict[str, dict[str, dict[str, Any]]]:

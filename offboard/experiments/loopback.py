@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput
-from offboard.control.design import ControllerDesign
+from offboard.control.design import AxisDesigns
 from offboard.control.errors import ControlError
 from offboard.control.model import Vec3
 from offboard.control.params import InnerLoopConfig, ParamSet
@@ -218,7 +218,7 @@ async def _fly_variant(
     session: AutopilotSession,
     pset: ParamSet,
     scenario: Scenario,
-    design: ControllerDesign,
+    design: AxisDesigns,
     variant: str,
     hover_thrust: float,
     mode: OutputMode,

@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 
 from offboard.control.controller import AttitudeController, AttitudeMeasurement, ControlOutput, DisturbanceSource
-from offboard.control.design import ControllerDesign
+from offboard.control.design import AxisDesigns
 from offboard.control.kinematics import euler_rates_from_body_rates, largest_angle_rad
 from offboard.control.model import TorqueModel, Vec3
 from offboard.control.params import ParamSet
@@ -117,7 +117,7 @@ def run_variant(
     scenario: Scenario,
     variant: str,
     *,
-    design: ControllerDesign | None = None,
+    design: AxisDesigns | None = None,
     progress: Callable[[int], None] | None = None,
 ) -> Trace:
     """Run one variant of the experiment and return its trace (stops early on divergence)."""

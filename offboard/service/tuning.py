@@ -12,6 +12,9 @@ A(z) = z² + a1 z + a2; ``CL_A1/A2``: the closed loop D_C(z)), and also shown in
 pole form is a stable pair; the coefficient form can pass through unstable pairs, so a change of both
 coefficients is made atomically with ``TUNE_HOLD``: while it is 1, sets are range-checked and held,
 and setting it back to 0 applies them all at once — or refuses them all, restoring the values flown.
+
+Yaw has its own design (D15): the names above are roll's and pitch's, the same names ending in ``_Y``
+(``NDO_L_Y``, ``CL_P1_Y``, …, ``DELAY_S_Y``) are yaw's. A file with one design starts both at its values.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
 from offboard.control.controller import AttitudeController
-from offboard.control.design import ControllerDesign, DesignSpec, design_controller, rediscretize
+from offboard.control.design import AxisDesigns, ControllerDesign, DesignSpec, design_controller, rediscretize
 from offboard.control.errors import ControlError
 from offboard.control.params import InnerLoopConfig, ParamSet
 from offboard.control.stability import quadratic_roots
@@ -34,8 +37,12 @@ __all__ = ["NOT_IN_FLIGHT", "OUTPUT_CODES", "Recipe", "Tuner", "offline_tuner"]
 OUTPUT_CODES = {"rates": 0, "attitude": 1, "actuator": 2}
 _OUTPUT_NAMES = {v: k for k, v in OUTPUT_CODES.items()}
 NOT_IN_FLIGHT = frozenset({"OUT_MODE", "CTL_RATE_HZ"})  # not bumpless: refused while in control
-PER_SAMPLE = frozenset({"NDO_L", "MDL_A1", "MDL_A2", "CL_A1", "CL_A2"})  # meaningful only at one sampling time
-_POLE_PAIRS = {"MDL_P1": ("MDL", 0), "MDL_P2": ("MDL", 1), "CL_P1": ("CL", 0), "CL_P2": ("CL", 1)}
+SUFFIXES = ("", "_Y")  # the design of roll and pitch, and yaw's own (D15)
+_SUFFIX_AXES = {"": "roll and pitch", "_Y": "yaw"}
+PER_SAMPLE = frozenset(f"{n}{x}" for n in ("NDO_L", "MDL_A1", "MDL_A2", "CL_A1", "CL_A2") for x in SUFFIXES)
+# a pole name → (form, index in the pair, suffix); meaningful only at one sampling time too
+_POLE_PAIRS = {f"{form}_P{i + 1}{x}": (form, i, x) for form in ("MDL", "CL") for i in (0, 1) for x in SUFFIXES}
+_COEFFS = {f"{form}_A{i + 1}{x}": (form, x) for form in ("MDL", "CL") for i in (0, 1) for x in SUFFIXES}
 POLE_NAMES = frozenset(_POLE_PAIRS)
 _AXES = ("R", "P", "Y")
 MIN_POLE_RAD_S = 1e-3  # a slower "pole" is on the unit circle in float arithmetic at any link rate
@@ -52,7 +59,7 @@ class Applied:
     recipe: Recipe  # the new controller, continuing from the one flying (same T)
     fresh: Callable[[], AttitudeController]  # the new controller from rest (a new T)
     rate_hz: float  # CTL_RATE_HZ: the ATTITUDE rate asked for
-    design: ControllerDesign
+    design: AxisDesigns
     envelope: Envelope
     hover_thrust: float
     reference_offset_rad: tuple[float, float, float]
@@ -88,22 +95,35 @@ def _specs(v: Mapping[str, float]) -> list[ParamSpec]:
         # hover thrust of 0.95): the table must never refuse to exist, only refuse changes
         return ParamSpec(name, default, min(lo, default), max(hi, default), kind, description)
 
+    def design(x: str) -> list[ParamSpec]:
+        axes = _SUFFIX_AXES[x]
+        return [
+            f(f"NDO_L{x}", v[f"NDO_L{x}"], 1e-6, 1.999999,
+              description=f"NDO gain L per sample, {axes}, eq. (14); stable for 0 < L < 2"),
+            f(f"MDL_A1{x}", v[f"MDL_A1{x}"], -3.0, 3.0,
+              description=f"law's model A(z) = z^2 + a1 z + a2, {axes}: a1 (eqs. 25-26)"),
+            f(f"MDL_A2{x}", v[f"MDL_A2{x}"], -3.0, 3.0, description=f"law's model, {axes}: a2"),
+            f(f"CL_A1{x}", v[f"CL_A1{x}"], -3.0, 3.0,
+              description=f"closed loop D_C(z) = z^2 + a1 z + a2, {axes}: a1 (eq. 28)"),
+            f(f"CL_A2{x}", v[f"CL_A2{x}"], -3.0, 3.0, description=f"closed loop, {axes}: a2"),
+            f(f"MDL_P1{x}", v[f"MDL_P1{x}"], -5000.0, 0.0,
+              description=f"law's model pole 1, {axes}, rad/s (0: not two real poles)"),
+            f(f"MDL_P2{x}", v[f"MDL_P2{x}"], -5000.0, 0.0, description=f"law's model pole 2, {axes}, rad/s"),
+            f(f"CL_P1{x}", v[f"CL_P1{x}"], -5000.0, 0.0,
+              description=f"closed-loop pole 1, {axes}, rad/s (0: not two real poles)"),
+            f(f"CL_P2{x}", v[f"CL_P2{x}"], -5000.0, 0.0, description=f"closed-loop pole 2, {axes}, rad/s"),
+        ]
+
     specs = [
-        f("NDO_L", v["NDO_L"], 1e-6, 1.999999, description="NDO gain L per sample, eq. (14); stable for 0 < L < 2"),
+        *design(""),
         f("NDO_ON", v["NDO_ON"], 0, 1, "int32", "1: the law uses the NDO's estimate; 0: d-hat = 0 (without NDO)"),
-        f("MDL_A1", v["MDL_A1"], -3.0, 3.0, description="law's model A(z) = z^2 + a1 z + a2: a1 (eqs. 25-26)"),
-        f("MDL_A2", v["MDL_A2"], -3.0, 3.0, description="law's model: a2"),
-        f("CL_A1", v["CL_A1"], -3.0, 3.0, description="closed loop D_C(z) = z^2 + a1 z + a2: a1 (eq. 28)"),
-        f("CL_A2", v["CL_A2"], -3.0, 3.0, description="closed loop: a2"),
-        f("MDL_P1", v["MDL_P1"], -5000.0, 0.0, description="law's model pole 1, rad/s (0: not two real poles)"),
-        f("MDL_P2", v["MDL_P2"], -5000.0, 0.0, description="law's model pole 2, rad/s"),
-        f("CL_P1", v["CL_P1"], -5000.0, 0.0, description="closed-loop pole 1, rad/s (0: not two real poles)"),
-        f("CL_P2", v["CL_P2"], -5000.0, 0.0, description="closed-loop pole 2, rad/s"),
         f("ATT_FILT_S", v["ATT_FILT_S"], 0.0, 10.0, description="attitude complementary filter, s (0 off; D14)"),
         *(f(f"TAU_{a}", v[f"TAU_{a}"], 0.002, 2.0, description=f"rate-loop time constant {a}, s") for a in _AXES),
         *(f(f"WN_{a}", v[f"WN_{a}"], 0.1, 300.0, description=f"attitude-loop omega_n {a}, rad/s") for a in _AXES),
         *(f(f"ZETA_{a}", v[f"ZETA_{a}"], 0.05, 5.0, description=f"attitude-loop zeta {a}") for a in _AXES),
-        f("DELAY_S", v["DELAY_S"], 0.0, 0.5, description="command delay the predictor assumes, s (D13)"),
+        f("DELAY_S", v["DELAY_S"], 0.0, 0.5, description="command delay the predictor assumes, roll and pitch, s (D13)"),
+        *design("_Y"),
+        f("DELAY_S_Y", v["DELAY_S_Y"], 0.0, 0.5, description="command delay the predictor assumes, yaw, s (D13)"),
         f("RATE_LIM", v["RATE_LIM"], 0.05, 20.0, description="rates output: largest rate command, rad/s"),
         f("TILT_LIM_DEG", v["TILT_LIM_DEG"], 1.0, 79.0, description="attitude output: largest tilt command, deg"),
         f("U_LIM", v["U_LIM"], 0.01, 1e6, description="actuator output: channel limit, N (N m yaw)"),
@@ -134,7 +154,7 @@ class Tuner:
     def __init__(
         self,
         pset: ParamSet,
-        design: ControllerDesign,
+        design: ControllerDesign | AxisDesigns,
         *,
         ts_s: float,
         output: str,
@@ -152,22 +172,25 @@ class Tuner:
         self.ts_s = ts_s
         self._in_control = in_control
         self._allowed_outputs = {output} if output == "actuator" else {"rates", "attitude"}
-        spec = design.spec
-        r1, r2, r3 = spec.rho
-        self._rho1 = r1
-        self._unity_dc = abs(spec.model_numerator - (r1 + r2 + r3)) <= 1e-9 * max(1.0, abs(spec.model_numerator))
-        self._base_spec = spec
+        designs = AxisDesigns.of(design)
+        self._base_spec: dict[str, DesignSpec] = {"": designs.roll.spec, "_Y": designs.yaw.spec}
+        self._rho1: dict[str, float] = {}
+        self._unity_dc: dict[str, bool] = {}
         inner = pset.inner_loop
         sat = pset.limits.saturation[0]
-        v: dict[str, float] = {
-            "NDO_L": spec.ndo_gain,
+        v: dict[str, float] = {}
+        for x, spec in self._base_spec.items():
+            r1, r2, r3 = spec.rho
+            self._rho1[x] = r1
+            self._unity_dc[x] = abs(spec.model_numerator - (r1 + r2 + r3)) <= 1e-9 * max(1.0, abs(spec.model_numerator))
+            v |= {f"NDO_L{x}": spec.ndo_gain, f"MDL_A1{x}": r2 / r1, f"MDL_A2{x}": r3 / r1,
+                  f"CL_A1{x}": spec.closed_loop_den[0], f"CL_A2{x}": spec.closed_loop_den[1]}
+        delays = inner.delays_s if output != "actuator" else (0.0, 0.0, 0.0)
+        v |= {
             "NDO_ON": 1,
-            "MDL_A1": r2 / r1,
-            "MDL_A2": r3 / r1,
-            "CL_A1": spec.closed_loop_den[0],
-            "CL_A2": spec.closed_loop_den[1],
             "ATT_FILT_S": pset.attitude_filter_s if attitude_filter_s is None else attitude_filter_s,
-            "DELAY_S": inner.delay_s if output != "actuator" else 0.0,
+            "DELAY_S": delays[0],
+            "DELAY_S_Y": delays[2],
             "RATE_LIM": inner.rate_limit_rad_s,
             "TILT_LIM_DEG": math.degrees(inner.tilt_limit_rad),
             "U_LIM": sat if math.isfinite(sat) else 24.0,
@@ -207,10 +230,10 @@ class Tuner:
             self.listener(name, value, applied, dependents)
 
     # -- the two forms of the design ----------------------------------------------------------
-    def _fill_poles(self, v: dict[str, float], forms: tuple[str, ...] = ("MDL", "CL")) -> None:
-        for form in forms:
-            pair = _real_poles((v[f"{form}_A1"], v[f"{form}_A2"]), self.ts_s)
-            v[f"{form}_P1"], v[f"{form}_P2"] = pair if pair is not None else (0.0, 0.0)
+    def _fill_poles(self, v: dict[str, float], forms: tuple[tuple[str, str], ...] | None = None) -> None:
+        for form, x in forms or tuple((f, x) for f in ("MDL", "CL") for x in SUFFIXES):
+            pair = _real_poles((v[f"{form}_A1{x}"], v[f"{form}_A2{x}"]), self.ts_s)
+            v[f"{form}_P1{x}"], v[f"{form}_P2{x}"] = pair if pair is not None else (0.0, 0.0)
 
     def _with_change(self, name: str, value: float) -> dict[str, float]:
         """All values after setting ``name``, with the other form of the design following."""
@@ -218,18 +241,18 @@ class Tuner:
         v.update(self._held)
         v[name] = float(value)
         if name in _POLE_PAIRS:
-            form, i = _POLE_PAIRS[name]
+            form, i, x = _POLE_PAIRS[name]
             if not value <= -MIN_POLE_RAD_S:
                 raise ParamError(f"{name}: a pole must be < 0 rad/s (stable; at most {1 / MIN_POLE_RAD_S:g} s slow), "
                                  f"got {value:g}")
-            other = v[f"{form}_P{2 - i}"]
+            other = v[f"{form}_P{2 - i}{x}"]
             pair = [other, other] if other < 0 else [value, value]  # not two real poles before: a double pole
             pair[i] = value
-            v[f"{form}_A1"], v[f"{form}_A2"] = _monic((pair[0], pair[1]), self.ts_s)
-            v[f"{form}_P1"], v[f"{form}_P2"] = pair[0], pair[1]  # as set, not recomputed from the roots
+            v[f"{form}_A1{x}"], v[f"{form}_A2{x}"] = _monic((pair[0], pair[1]), self.ts_s)
+            v[f"{form}_P1{x}"], v[f"{form}_P2{x}"] = pair[0], pair[1]  # as set, not recomputed from the roots
             return v
-        if name[:-1] in ("MDL_A", "CL_A"):
-            self._fill_poles(v, (name.split("_", maxsplit=1)[0],))
+        if name in _COEFFS:
+            self._fill_poles(v, (_COEFFS[name],))
         return v
 
     # -- building what flies ------------------------------------------------------------------
@@ -237,23 +260,9 @@ class Tuner:
         """What the values fly; ParamError with the core's reason if they do not."""
         ts = self.ts_s
         output = _OUTPUT_NAMES[int(v["OUT_MODE"])]
-        rho = (self._rho1, self._rho1 * v["MDL_A1"], self._rho1 * v["MDL_A2"])
-        b0 = sum(rho) if self._unity_dc else self._base_spec.model_numerator
         try:
-            spec: DesignSpec = replace(
-                self._base_spec,
-                ts_s=ts,
-                rho=rho,
-                closed_loop_den=(v["CL_A1"], v["CL_A2"]),
-                ndo_gain=v["NDO_L"],
-                model_numerator=b0,
-            )
-            design = design_controller(spec)
-            pairs = (("model A(z)", v["MDL_A1"], v["MDL_A2"]), ("closed loop D_C(z)", v["CL_A1"], v["CL_A2"]))
-            for what, a1, a2 in pairs:
-                radius = max(abs(r) for r in quadratic_roots(1.0, a1, a2))
-                if radius > 1.0 - UNIT_CIRCLE_MARGIN:  # Jury's test passes a root on the circle, rounded
-                    raise ParamError(f"{what} has a root at |z| = {radius:.12g}: on or outside the unit circle")
+            tilt, yaw = (self._axis_design(v, x) for x in SUFFIXES)
+            design = AxisDesigns(tilt, tilt, yaw)
             inner = InnerLoopConfig(
                 output=output,
                 tau_s=(v["TAU_R"], v["TAU_P"], v["TAU_Y"]),
@@ -262,6 +271,7 @@ class Tuner:
                 rate_limit_rad_s=v["RATE_LIM"],
                 tilt_limit_rad=math.radians(v["TILT_LIM_DEG"]),
                 delay_s=v["DELAY_S"],
+                yaw_delay_s=v["DELAY_S_Y"],
             )
             setup = output_setup(
                 output, inner, ts, vehicle=self.pset.controller_vehicle, u_scale=v["U_LIM"],
@@ -299,6 +309,26 @@ class Tuner:
             stale_s=v["STALE_S"],
             telemetry_hz=v["TLM_RATE_HZ"],
         )
+
+    def _axis_design(self, v: Mapping[str, float], x: str) -> ControllerDesign:
+        """The design of roll and pitch (``x`` = "") or yaw (``x`` = "_Y") from the values ``v``."""
+        r1 = self._rho1[x]
+        rho = (r1, r1 * v[f"MDL_A1{x}"], r1 * v[f"MDL_A2{x}"])
+        base = self._base_spec[x]
+        b0 = sum(rho) if self._unity_dc[x] else base.model_numerator
+        where = "" if not x else "yaw: "
+        try:
+            spec: DesignSpec = replace(base, ts_s=self.ts_s, rho=rho, closed_loop_den=(v[f"CL_A1{x}"], v[f"CL_A2{x}"]),
+                                       ndo_gain=v[f"NDO_L{x}"], model_numerator=b0)
+            design = design_controller(spec)
+        except ControlError as exc:
+            raise ParamError(f"{where}{exc}") from None
+        pairs = (("model A(z)", v[f"MDL_A1{x}"], v[f"MDL_A2{x}"]), ("closed loop D_C(z)", v[f"CL_A1{x}"], v[f"CL_A2{x}"]))
+        for what, a1, a2 in pairs:
+            radius = max(abs(r) for r in quadratic_roots(1.0, a1, a2))
+            if radius > 1.0 - UNIT_CIRCLE_MARGIN:  # Jury's test passes a root on the circle, rounded
+                raise ParamError(f"{where}{what} has a root at |z| = {radius:.12g}: on or outside the unit circle")
+        return design
 
     # -- the table's validator and the caller's side --------------------------------------------
     def _validate(self, name: str, value: float) -> str | None:
@@ -373,9 +403,10 @@ class Tuner:
         poles and NDO bandwidth kept), every rate-independent value kept as tuned."""
         v = self._flown
         applied = self.build(v)
-        spec = rediscretize(applied.design.spec, 1.0 / rate_hz)
         try:
-            design = design_controller(spec)
+            tilt, yaw = (design_controller(rediscretize(d.spec, 1.0 / rate_hz)) for d in (applied.design.roll,
+                                                                                          applied.design.yaw))
+            design = AxisDesigns(tilt, tilt, yaw)
         except ControlError as exc:
             raise ParamError(f"CTL_RATE_HZ: the design cannot fly at {rate_hz:.1f} Hz: {exc}") from None
         return Tuner(
@@ -398,9 +429,11 @@ class Tuner:
 
         names = [k for k in values if k != "TUNE_HOLD" and not (k in table and same(k))]
         for form in ("MDL", "CL"):  # one form per pair: the poles when they are real poles, else the coefficients
-            poles = [values.get(f"{form}_P1", 0.0), values.get(f"{form}_P2", 0.0)]
-            drop = f"{form}_A" if all(p < 0 for p in poles) else f"{form}_P"
-            names = [k for k in names if not k.startswith(drop)]
+            for x in SUFFIXES:
+                poles = [values.get(f"{form}_P1{x}", 0.0), values.get(f"{form}_P2{x}", 0.0)]
+                kind = "A" if all(p < 0 for p in poles) else "P"
+                drop = {f"{form}_{kind}1{x}", f"{form}_{kind}2{x}"}
+                names = [k for k in names if k not in drop]
         unknown = [k for k in names if k not in table]
         if unknown:
             raise ParamError(f"no parameter(s) {', '.join(sorted(unknown))}")

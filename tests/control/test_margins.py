@@ -19,7 +19,7 @@ def no_ndo_poles(name: str, output: str, ts: float, n: int) -> np.ndarray:
     """Roots of ρ1 zⁿ D_P(z) D(z) + Q(z) D_P(z) + b0 N_P(z): plant D(z)Ξ = g z⁻ⁿ U (D = z² − a1 z − a2), law
     g ρ1 U = b0 V − Q Ξ with Q = (ρ1 a1 + ρ2) z + ρ1 a2 + ρ3, pre-controller V = (N_P/D_P)(R − Ξ)."""
     p = load_param_set(name)
-    d = p.design_at(ts)
+    d = p.design_at(ts).roll
     m = output_setup(output, p.inner_loop, ts).model
     a1 = m.f((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 0.0)[0]  # f = a1 x2 + a2 x1
     a2 = m.f((1.0, 1.0, 1.0), (0.0, 0.0, 0.0), 0.0)[0]
@@ -54,7 +54,7 @@ def test_simulated_verdict_matches_the_poles_without_ndo(name: str, output: str,
 
 def test_the_designed_loop_is_recovered_with_no_delay() -> None:
     p = load_param_set("rates")
-    d = p.design_at(0.01)
+    d = p.design_at(0.01).roll
     poles = sorted(no_ndo_poles("rates", "rates", 0.01, 0), key=abs)
     designed = sorted(np.roots(d.closed_loop_char), key=abs)
     # the char. polynomial is D_P·A + b0 N_P: the design's closed loop times the cancelled model zeros

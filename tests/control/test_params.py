@@ -15,8 +15,8 @@ from offboard.control.vehicle import VehicleParams
 def test_every_shipped_set_loads_and_is_a_usable_design(name: str) -> None:
     p = load_param_set(name)
     assert p.name == name
-    d = p.design_at()
-    assert all(abs(z) < 1 for z in d.closed_loop_poles)
+    for d in p.design_at().axes:
+        assert all(abs(z) < 1 for z in d.closed_loop_poles)
     for ts in (0.004, 0.01):
         p.design_at(ts)  # carries to MAVLink link rates
 
@@ -79,7 +79,7 @@ def test_inner_loop_delay_is_validated_and_carried_in_samples() -> None:
     from offboard.control.params import InnerLoopConfig
 
     cfg = InnerLoopConfig.from_mapping({"tau_s": [0.04, 0.05, 0.06], "delay_s": 0.024})
-    assert cfg.delay_samples(0.01) == 2 and cfg.delay_samples(0.004) == 6
+    assert cfg.delay_samples(0.01) == (2, 2, 2) and cfg.delay_samples(0.004) == (6, 6, 6)
     with pytest.raises(ParameterError, match="delay_s"):
         InnerLoopConfig.from_mapping({"delay_s": 0.6})
     with pytest.raises(ParameterError, match="delay_s"):
@@ -98,11 +98,11 @@ def test_rate_presets_keep_the_law_and_choose_the_observer_per_rate() -> None:
 
     for mode in ("rates", "attitude"):
         base = load_param_set(mode)
-        base_model = sorted(continuous(z, base.ts_s).real for z in base.design_at().model_poles)
+        base_model = sorted(continuous(z, base.ts_s).real for z in base.design_at().roll.model_poles)
         poles = {}
         for suffix, hz in (("_50hz", 50), ("", 100), ("_250hz", 250)):
             p = load_param_set(mode + suffix)
-            d = p.design_at()
+            d = p.design_at().roll
             assert p.ts_s == pytest.approx(1.0 / hz)
             assert p.inner_loop == base.inner_loop
             assert sorted(continuous(z, p.ts_s).real for z in d.model_poles) == pytest.approx(base_model, abs=1e-3)

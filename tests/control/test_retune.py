@@ -92,9 +92,9 @@ def test_the_estimate_carries_over_and_the_delay_line_is_kept() -> None:
     d_before = ctl.observer.estimate
     assert abs(d_before[0]) > 0
     shorter = ctl.retuned(delay_samples=1)
-    assert shorter.observer.estimate == d_before and shorter.delay_samples == 1
+    assert shorter.observer.estimate == d_before and shorter.delay_samples == (1, 1, 1)
     longer = ctl.retuned(delay_samples=5)
-    assert longer.delay_samples == 5
+    assert longer.delay_samples == (5, 5, 5)
     with pytest.raises(DesignError, match="sampling time"):
         spec = DesignSpec.from_poles(ts_s=0.004, model_poles_rad_s=[-8, -8], closed_loop_poles_rad_s=[-2, -2],
                                      ndo_pole_rad_s=-20.0)
