@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 from offboard.cli.common import EXIT_OK, Subparsers
 
@@ -26,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
 
     rec = read_flight(args.tlog)
     out = plot_flight(rec, args.out or args.tlog.with_suffix(".png"), title=args.tlog.name)
-    summary = rec.summary() | {"figure": str(out)}
+    summary: dict[str, Any] = rec.summary() | {"figure": str(out)}
     if args.json:
         print(json.dumps(summary, indent=2))
     else:

@@ -66,7 +66,7 @@ class AttitudeController:
     """Three-axis discrete NDO + I/O-linearizing controller of the paper.
 
     ``design``: one :class:`ControllerDesign` for all three axes (the paper's case) or an
-    :class:`AxisDesigns`, one per axis (D15: a real autopilot's yaw loop is much slower than its roll loop).
+    :class:`AxisDesigns`, one per axis (D16: a real autopilot's yaw loop is much slower than its roll loop).
     ``disturbance`` selects what the law uses for d̂: ``"ndo"`` (the paper's proposal),
     ``"none"`` (d̂ = 0, "without NDO") or ``"known"`` (the true disturbance is passed to
     :meth:`step`, "full information").

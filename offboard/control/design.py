@@ -367,7 +367,7 @@ class AxisDesigns:
 
     The paper designs one loop for all three axes; a real autopilot's yaw loop is several times slower
     than its roll loop (notes.md §2: PX4 τ 438 ms against 58 ms), so yaw gets its own poles
-    (docs/paper-decisions.md, D15). ``uniform`` is the paper's case.
+    (docs/paper-decisions.md, D16). ``uniform`` is the paper's case.
     """
 
     roll: ControllerDesign

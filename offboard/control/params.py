@@ -8,7 +8,7 @@ A parameter file has these tables (see params/paper.toml for a commented example
                    ``bumpless_start`` (preload the integrator from the first measurement) and
                    ``attitude_filter_s``, the complementary filter on the measured attitude (0 = off; D14).
 * ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles, for every axis;
-                   ``[design.yaw]`` overrides any of its keys for yaw alone (D15).
+                   ``[design.yaw]`` overrides any of its keys for yaw alone (D16).
 * ``[limits]``     ``saturation`` per channel (N, N, N·m; 0 = none) and ``d_hat_bound_rad_s2``.
 * ``[scenario]``   the offline experiment (read by :mod:`offboard.experiments.scenario`).
 * ``[inner_loop]`` the autopilot's loops under ``rates`` / ``attitude`` output (:class:`InnerLoopConfig`).
@@ -198,7 +198,7 @@ class ParamSet:
     attitude_filter_s: float = 0.0  # complementary filter on the measured attitude, s (0 = off; D14)
     scenario: Mapping[str, Any] = field(default_factory=dict)
     interpretation: Mapping[str, Any] = field(default_factory=dict)
-    yaw_design_spec: DesignSpec | None = None  # ``[design.yaw]``: yaw's own design (D15)
+    yaw_design_spec: DesignSpec | None = None  # ``[design.yaw]``: yaw's own design (D16)
 
     @property
     def controller_vehicle(self) -> VehicleParams:

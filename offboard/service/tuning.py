@@ -13,7 +13,7 @@ pole form is a stable pair; the coefficient form can pass through unstable pairs
 coefficients is made atomically with ``TUNE_HOLD``: while it is 1, sets are range-checked and held,
 and setting it back to 0 applies them all at once — or refuses them all, restoring the values flown.
 
-Yaw has its own design (D15): the names above are roll's and pitch's, the same names ending in ``_Y``
+Yaw has its own design (D16): the names above are roll's and pitch's, the same names ending in ``_Y``
 (``NDO_L_Y``, ``CL_P1_Y``, …, ``DELAY_S_Y``) are yaw's. A file with one design starts both at its values.
 """
 
@@ -37,7 +37,7 @@ __all__ = ["NOT_IN_FLIGHT", "OUTPUT_CODES", "Recipe", "Tuner", "offline_tuner"]
 OUTPUT_CODES = {"rates": 0, "attitude": 1, "actuator": 2}
 _OUTPUT_NAMES = {v: k for k, v in OUTPUT_CODES.items()}
 NOT_IN_FLIGHT = frozenset({"OUT_MODE", "CTL_RATE_HZ"})  # not bumpless: refused while in control
-SUFFIXES = ("", "_Y")  # the design of roll and pitch, and yaw's own (D15)
+SUFFIXES = ("", "_Y")  # the design of roll and pitch, and yaw's own (D16)
 _SUFFIX_AXES = {"": "roll and pitch", "_Y": "yaw"}
 PER_SAMPLE = frozenset(f"{n}{x}" for n in ("NDO_L", "MDL_A1", "MDL_A2", "CL_A1", "CL_A2") for x in SUFFIXES)
 # a pole name → (form, index in the pair, suffix); meaningful only at one sampling time too
@@ -121,9 +121,9 @@ def _specs(v: Mapping[str, float]) -> list[ParamSpec]:
         *(f(f"TAU_{a}", v[f"TAU_{a}"], 0.002, 2.0, description=f"rate-loop time constant {a}, s") for a in _AXES),
         *(f(f"WN_{a}", v[f"WN_{a}"], 0.1, 300.0, description=f"attitude-loop omega_n {a}, rad/s") for a in _AXES),
         *(f(f"ZETA_{a}", v[f"ZETA_{a}"], 0.05, 5.0, description=f"attitude-loop zeta {a}") for a in _AXES),
-        f("DELAY_S", v["DELAY_S"], 0.0, 0.5, description="command delay the predictor assumes, roll and pitch, s (D13)"),
+        f("DELAY_S", v["DELAY_S"], 0.0, 0.5, description="predictor delay, roll and pitch, s (D13)"),
         *design("_Y"),
-        f("DELAY_S_Y", v["DELAY_S_Y"], 0.0, 0.5, description="command delay the predictor assumes, yaw, s (D13)"),
+        f("DELAY_S_Y", v["DELAY_S_Y"], 0.0, 0.5, description="predictor delay, yaw, s (D13)"),
         f("RATE_LIM", v["RATE_LIM"], 0.05, 20.0, description="rates output: largest rate command, rad/s"),
         f("TILT_LIM_DEG", v["TILT_LIM_DEG"], 1.0, 79.0, description="attitude output: largest tilt command, deg"),
         f("U_LIM", v["U_LIM"], 0.01, 1e6, description="actuator output: channel limit, N (N m yaw)"),
@@ -210,9 +210,9 @@ class Tuner:
             v[f"TAU_{a}"] = inner.tau_s[i]
             v[f"WN_{a}"] = inner.omega_n_rad_s[i]
             v[f"ZETA_{a}"] = inner.zeta[i]
-        for k, x in (initial or {}).items():
+        for k, val in (initial or {}).items():
             if k not in PER_SAMPLE and k in v:
-                v[k] = x
+                v[k] = val
         self._fill_poles(v)
         self.table = ParamTable(_specs(v), flavour, validator=self._validate)
         self._flown: dict[str, float] = {n: self.table[n] for n in self.table.names}
@@ -323,7 +323,8 @@ class Tuner:
             design = design_controller(spec)
         except ControlError as exc:
             raise ParamError(f"{where}{exc}") from None
-        pairs = (("model A(z)", v[f"MDL_A1{x}"], v[f"MDL_A2{x}"]), ("closed loop D_C(z)", v[f"CL_A1{x}"], v[f"CL_A2{x}"]))
+        pairs = (("model A(z)", v[f"MDL_A1{x}"], v[f"MDL_A2{x}"]),
+                 ("closed loop D_C(z)", v[f"CL_A1{x}"], v[f"CL_A2{x}"]))
         for what, a1, a2 in pairs:
             radius = max(abs(r) for r in quadratic_roots(1.0, a1, a2))
             if radius > 1.0 - UNIT_CIRCLE_MARGIN:  # Jury's test passes a root on the circle, rounded

@@ -1,4 +1,4 @@
-"""One design and one predictor delay per axis (D15): each axis of a mixed controller flies exactly what a
+"""One design and one predictor delay per axis (D16): each axis of a mixed controller flies exactly what a
 controller built for that axis alone would; the uniform case is the paper's controller bit for bit;
 ``[design.yaw]`` and ``yaw_delay_s`` in a parameter file; the yaw names of the live-tuning table."""
 
@@ -123,9 +123,9 @@ def test_design_yaw_overrides_only_what_it_names_and_only_for_yaw() -> None:
 
 
 def test_a_bad_yaw_design_is_refused_naming_the_table() -> None:
-    with pytest.raises(ControlError, match="design.yaw: closed-loop"):
+    with pytest.raises(ControlError, match=r"design\.yaw: closed-loop"):
         parse_param_set(_raw(closed_loop_poles_rad_s=[1.0, -1.0]))
-    with pytest.raises(ParameterError, match="design.yaw"):
+    with pytest.raises(ParameterError, match=r"design\.yaw"):
         parse_param_set({**_raw(), "design": {**_raw()["design"], "yaw": 3}})
 
 
