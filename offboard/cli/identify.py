@@ -3,8 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import math
+import sys
 from pathlib import Path
+from typing import Any
 
 from offboard.cli.common import Subparsers, positive_float
 from offboard.cli.vehicle import add_vehicle_args, go_realtime, parse_axes, run_config
@@ -29,6 +33,8 @@ def add_parser(sub: Subparsers) -> None:
                        help="doublet amplitude: deg/s (rates, default 10) or deg (attitude, default 3); small "
                        "enough that the loop stays linear (the bundled vehicle saturates its 24 N near 14 deg/s)")
     ident.add_argument("--out", type=Path, help="the parameter file to write (default identified-OUTPUT.toml)")
+    ident.add_argument("--json", action="store_true",
+                       help="print the fits and the design chosen as JSON, alone on stdout (the rest goes to stderr)")
     ident.add_argument("--min-vaf", type=positive_float, default=0.9,
                        help="refuse a fit whose variance accounted for on the check doublets is below this")
 
@@ -56,4 +62,13 @@ def run(args: argparse.Namespace) -> int:
         min_vaf=args.min_vaf,
     )
     go_realtime(args)
-    return run_identification(pset, cfg, serve)
+    if not args.json:
+        return run_identification(pset, cfg, serve)
+    out = sys.stdout
+
+    def report(data: dict[str, Any]) -> None:
+        out.write(json.dumps(data, indent=2) + "\n")
+        out.flush()
+
+    with contextlib.redirect_stdout(sys.stderr):
+        return run_identification(pset, cfg, serve, report)

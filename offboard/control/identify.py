@@ -46,6 +46,7 @@ class LoopFit:
     omega_n_rad_s: float = math.nan
     zeta: float = math.nan
     samples: int = 0
+    residual_rms: float = math.nan  # RMS of (response − model) on the check segment: noise and model error
 
     def acceptable(self, min_vaf: float) -> bool:
         return math.isfinite(self.vaf_check) and self.vaf_check >= min_vaf
@@ -57,6 +58,7 @@ def vaf(y: FloatArray, y_hat: FloatArray) -> float:
     return 1.0 - float(np.var(y - y_hat)) / v if v > 0 else math.nan
 
 
+MAX_DELAY_S = 0.25  # PX4's and ArduCopter's yaw fits sat on an earlier bound of 0.1 s (notes.md §2)
 GRID_S = 0.001  # the models are simulated on this grid; the response is compared at the log's own times
 
 
@@ -80,10 +82,11 @@ def _response(params: FloatArray, order: int, delay_steps: int, u_grid: FloatArr
 
 def _fit_output_error(
     t_s: Sequence[float], u: Sequence[float], y: Sequence[float], order: int, split_s: float, max_delay_s: float
-) -> tuple[FloatArray, float, float, float, int]:
+) -> tuple[FloatArray, float, float, float, int, float]:
     """Output-error least squares (unbiased for measurement noise, whatever the sample jitter): for each
     delay on the grid, the continuous parameters that make the simulated response match the logged one on
-    the fit segment; the delay kept is the best fit's. Returns (params, delay_s, vaf_fit, vaf_check, n)."""
+    the fit segment; the delay kept is the best fit's. Returns (params, delay_s, vaf_fit, vaf_check, n,
+    residual RMS on the check segment)."""
     t = np.asarray(t_s, dtype=np.float64)
     uu = np.asarray(u, dtype=np.float64)
     yy = np.asarray(y, dtype=np.float64)
@@ -113,24 +116,29 @@ def _fit_output_error(
     assert best is not None
     _, params, n = best
     y_hat = np.interp(t, grid, _response(params, order, n, u_grid))
-    return params, n * GRID_S, vaf(yy[fit_mask], y_hat[fit_mask]), vaf(yy[check_mask], y_hat[check_mask]), len(t)
+    residual = float(np.sqrt(np.mean((yy[check_mask] - y_hat[check_mask]) ** 2)))
+    return (params, n * GRID_S, vaf(yy[fit_mask], y_hat[fit_mask]), vaf(yy[check_mask], y_hat[check_mask]), len(t),
+            residual)
 
 
 def fit_first_order(
-    t_s: Sequence[float], u: Sequence[float], y: Sequence[float], *, split_s: float, max_delay_s: float = 0.1,
+    t_s: Sequence[float], u: Sequence[float], y: Sequence[float], *, split_s: float,
+    max_delay_s: float = MAX_DELAY_S,
 ) -> LoopFit:
     """Rate loop: τ, gain and delay from setpoint ``u`` and response ``y`` (fit before ``split_s``, check after)."""
-    p, delay, q_fit, q_check, n = _fit_output_error(t_s, u, y, 1, split_s, max_delay_s)
+    p, delay, q_fit, q_check, n, res = _fit_output_error(t_s, u, y, 1, split_s, max_delay_s)
     period = float(np.median(np.diff(np.asarray(t_s))))
-    return LoopFit(1, period, delay, float(p[1]), q_fit, q_check, tau_s=float(p[0]), samples=n)
+    return LoopFit(1, period, delay, float(p[1]), q_fit, q_check, tau_s=float(p[0]), samples=n, residual_rms=res)
 
 
 def fit_second_order(
-    t_s: Sequence[float], u: Sequence[float], y: Sequence[float], *, split_s: float, max_delay_s: float = 0.1,
+    t_s: Sequence[float], u: Sequence[float], y: Sequence[float], *, split_s: float,
+    max_delay_s: float = MAX_DELAY_S,
 ) -> LoopFit:
     """Attitude loop: ω_n, ζ, gain and delay (fit before ``split_s``, check after)."""
-    p, delay, q_fit, q_check, n = _fit_output_error(t_s, u, y, 2, split_s, max_delay_s)
+    p, delay, q_fit, q_check, n, res = _fit_output_error(t_s, u, y, 2, split_s, max_delay_s)
     period = float(np.median(np.diff(np.asarray(t_s))))
     return LoopFit(
-        2, period, delay, float(p[2]), q_fit, q_check, omega_n_rad_s=float(p[0]), zeta=float(p[1]), samples=n
+        2, period, delay, float(p[2]), q_fit, q_check, omega_n_rad_s=float(p[0]), zeta=float(p[1]), samples=n,
+        residual_rms=res,
     )

@@ -20,13 +20,13 @@ from offboard.control.controller import AttitudeController, AttitudeMeasurement,
 from offboard.control.design import AxisDesigns, ControllerDesign
 from offboard.control.model import PlantModel, Vec3
 
-__all__ = ["axis_decays_with_delay", "axis_delay_margins", "decays_with_delay", "delay_margin"]
+__all__ = ["axis_decays_with_delay", "axis_delay_margins", "axis_overshoot", "decays_with_delay", "delay_margin"]
 
 Source = Literal["ndo", "none"]
 START_RAD = 0.1
 
 
-def axis_decays_with_delay(
+def _from_offset(
     design: ControllerDesign | AxisDesigns,
     model: PlantModel,
     delay_samples: int | Delays,
@@ -34,11 +34,9 @@ def axis_decays_with_delay(
     source: Source = "ndo",
     samples: int = 4000,
     predicted_samples: int | Delays = 0,
-) -> tuple[bool, bool, bool]:
-    """Per axis: True if that axis, with the command applied ``delay_samples`` late, returns to rest from
-    0.1 rad; ``predicted_samples``: the delay the controller's predictor assumes (0: none). An axis that blows
-    up is failed and held at rest from then on, so that it does not fail the others with it (the controller
-    still sees it: on a coupled model the others' verdict is then the one with that axis at rest)."""
+    plant: PlantModel | None = None,
+) -> tuple[tuple[bool, bool, bool], Vec3]:
+    """(per axis: returned to rest, overshoot past zero as a fraction of the 0.1 rad start)."""
     ctl = AttitudeController(design, model, disturbance=source, delay_samples=predicted_samples)
     actual = delays_of(delay_samples)
     ts = ctl.ts_s
@@ -49,7 +47,9 @@ def axis_decays_with_delay(
     early = [0.0, 0.0, 0.0]
     late = [0.0, 0.0, 0.0]
     blown = [False, False, False]
-    g = model.g
+    under = [0.0, 0.0, 0.0]  # the deepest excursion past zero (the start is +0.1 rad)
+    truth = model if plant is None else plant
+    g = truth.g
     for k in range(samples):
         rate = ((x2[0] - x1[0]) / ts, (x2[1] - x1[1]) / ts, (x2[2] - x1[2]) / ts)
         out = ctl.step(AttitudeMeasurement(x1, rate))
@@ -57,7 +57,7 @@ def axis_decays_with_delay(
         for a in range(3):
             lines[a].append(out.u[a])
             u[a] = lines[a].popleft()
-        f = model.f(x1, x2, 0.0)
+        f = truth.f(x1, x2, 0.0)
         x3 = [f[0] + g[0] * u[0], f[1] + g[1] * u[1], f[2] + g[2] * u[2]]
         x1n = list(x2)
         for a in range(3):
@@ -66,15 +66,52 @@ def axis_decays_with_delay(
                 x3[a] = x1n[a] = 0.0
         x1, x2 = (x1n[0], x1n[1], x1n[2]), (x3[0], x3[1], x3[2])
         if all(blown):
-            return (False, False, False)
+            return (False, False, False), (math.inf, math.inf, math.inf)
         for a in range(3):
+            under[a] = max(under[a], -x2[a])
             size = abs(x2[a])
             if k < window:
                 early[a] = max(early[a], size)
             elif k >= samples - window:
                 late[a] = max(late[a], size)
     ok = [not blown[a] and late[a] < 1e-3 * max(early[a], START_RAD) for a in range(3)]
-    return (ok[0], ok[1], ok[2])
+    over = [math.inf if blown[a] else under[a] / START_RAD for a in range(3)]
+    return (ok[0], ok[1], ok[2]), (over[0], over[1], over[2])
+
+
+def axis_decays_with_delay(
+    design: ControllerDesign | AxisDesigns,
+    model: PlantModel,
+    delay_samples: int | Delays,
+    *,
+    source: Source = "ndo",
+    samples: int = 4000,
+    predicted_samples: int | Delays = 0,
+    plant: PlantModel | None = None,
+) -> tuple[bool, bool, bool]:
+    """Per axis: True if that axis, with the command applied ``delay_samples`` late, returns to rest from
+    0.1 rad; ``predicted_samples``: the delay the controller's predictor assumes (0: none). An axis that blows
+    up is failed and held at rest from then on, so that it does not fail the others with it (the controller
+    still sees it: on a coupled model the others' verdict is then the one with that axis at rest). ``plant``: the
+    loop the commands really drive, where it is not the controller's ``model`` (a τ or gain off the identified)."""
+    return _from_offset(design, model, delay_samples, source=source, samples=samples,
+                        predicted_samples=predicted_samples, plant=plant)[0]
+
+
+def axis_overshoot(
+    design: ControllerDesign | AxisDesigns,
+    model: PlantModel,
+    delay_samples: int | Delays,
+    *,
+    source: Source = "ndo",
+    samples: int = 4000,
+    predicted_samples: int | Delays = 0,
+    plant: PlantModel | None = None,
+) -> Vec3:
+    """Per axis: how far past zero the return from 0.1 rad swings, as a fraction of 0.1 rad (0: no overshoot;
+    inf: blew up). The same run as :func:`axis_decays_with_delay`."""
+    return _from_offset(design, model, delay_samples, source=source, samples=samples,
+                        predicted_samples=predicted_samples, plant=plant)[1]
 
 
 def decays_with_delay(

@@ -10,9 +10,12 @@ half is below ``min_vaf`` is refused. The result is a parameter file for `offboa
 the base design with the identified ``[inner_loop]`` and an ``[identification]`` record, checked by
 the core's stability checks before it is written (atomically).
 
-The identified delay (mean over the axes) becomes ``[inner_loop] delay_s``: the controller's predictor
-acts on the state that delay ahead (:class:`~offboard.control.controller.AttitudeController`). τ (rates)
-and ω_n / ζ (attitude) are flown per axis; an axis not identified keeps the base design's values.
+The identified delays become ``[inner_loop] delay_s`` (roll and pitch: the longer of the two) and
+``yaw_delay_s``: the controller's predictor acts on the state that delay ahead
+(:class:`~offboard.control.controller.AttitudeController`). τ (rates) and ω_n / ζ (attitude) are flown per
+axis; an axis not identified keeps the base design's values. The poles are chosen for what was measured,
+roll and pitch together and yaw apart (:mod:`offboard.control.autodesign`, D17): the file's ``[design]`` and
+``[design.yaw]``, with the reason under ``[identification.design]``; no design with margin, nothing written.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ from typing import Any
 
 import tomli_w
 
+from offboard.control.autodesign import AxisLoop, Choice, choose_axis, slower
+from offboard.control.errors import DesignError
 from offboard.control.identify import LoopFit, fit_first_order, fit_second_order
 from offboard.control.params import ParamSet, parse_param_set, resolve_param_path
 from offboard.errors import IdentificationError, UsageError
@@ -119,11 +124,39 @@ def _describe(axis: int, f: LoopFit) -> str:
             f"VAF fit {f.vaf_fit:.3f}, check {f.vaf_check:.3f} ({f.samples} samples)")
 
 
+def _loop(output: str, fit: LoopFit | None, base: ParamSet, axis: int) -> AxisLoop:
+    """The loop the design is chosen for: the fit, or the base file's values for an axis not identified."""
+    inner = base.inner_loop
+    if fit is None:
+        return AxisLoop(output, inner.delays_s[axis], tau_s=inner.tau_s[axis],  # type: ignore[arg-type]
+                        omega_n_rad_s=inner.omega_n_rad_s[axis], zeta=inner.zeta[axis])
+    return AxisLoop(output, fit.delay_s, fit.gain, tau_s=fit.tau_s, omega_n_rad_s=fit.omega_n_rad_s,  # type: ignore[arg-type]
+                    zeta=fit.zeta, residual=0.0 if math.isnan(fit.residual_rms) else fit.residual_rms)
+
+
+def choose_designs(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: float) -> dict[str, Choice]:
+    """Roll and pitch's design (for the slower of the two) and yaw's, chosen for the identified loops at the rate
+    measured (:mod:`offboard.control.autodesign`); IdentificationError if either has no design with margin."""
+    ts = 1.0 / rate_hz
+    limit = base.inner_loop.rate_limit_rad_s if output == "rates" else base.inner_loop.tilt_limit_rad
+    tilt = slower(_loop(output, fits.get(0), base, 0), _loop(output, fits.get(1), base, 1))
+    yaw = _loop(output, fits.get(2), base, 2)
+    out: dict[str, Choice] = {}
+    for name, loop in (("roll_pitch", tilt), ("yaw", yaw)):
+        try:
+            out[name] = choose_axis(loop, base.design_spec, ts, limit)
+        except DesignError as exc:
+            raise IdentificationError(f"{name.replace('_', ' and ')}: {exc}; nothing written") from None
+    return out
+
+
 def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: float, flavour: str,
-                out: Path) -> dict[str, Any]:
-    """The base design's TOML with the identified inner loop and the record of the fits (validated)."""
+                out: Path, choices: dict[str, Choice] | None = None) -> dict[str, Any]:
+    """The base file's TOML with the identified inner loop, the design chosen for it per axis group (D17) and
+    the record of the fits and the choice (validated)."""
     src = resolve_param_path(base.name) if base.path is None else base.path
     raw: dict[str, Any] = tomllib.loads(src.read_text(encoding="utf-8"))
+    choices = choices or choose_designs(base, output, fits, rate_hz)
     inner = dict(raw.get("inner_loop", {}))
     inner["output"] = output
     if output == "rates":
@@ -137,10 +170,26 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
         for axis, f in fits.items():  # axes not identified keep the base design's values
             wn[axis], zeta[axis] = round(f.omega_n_rad_s, 4), round(f.zeta, 4)
         inner["omega_n_rad_s"], inner["zeta"] = wn, zeta
-    inner["delay_s"] = round(sum(f.delay_s for f in fits.values()) / len(fits), 4)  # the predictor's delay
+    delays = base.inner_loop.delays_s
+    tilt_delay = max(fits[a].delay_s if a in fits else delays[a] for a in (0, 1))
+    inner["delay_s"] = round(tilt_delay, 4)  # the predictor's, roll and pitch: the longer of the two
+    inner["yaw_delay_s"] = round(fits[2].delay_s if 2 in fits else delays[2], 4)
     raw["inner_loop"] = inner
+    design: dict[str, Any] = {"ts_s": base.design_spec.ts_s}
+    for name, c in choices.items():
+        poles = {"model_poles_rad_s": [-2.0 * c.bandwidth_rad_s] * 2,
+                 "closed_loop_poles_rad_s": [-c.bandwidth_rad_s] * 2,
+                 "ndo_pole_rad_s": -c.ndo_ratio * c.bandwidth_rad_s}
+        if name == "roll_pitch":
+            design |= poles | {"model_numerator": "unity_dc", "precontroller": base.design_spec.precontroller}
+            if base.design_spec.rho[0] != 1.0:
+                design["rho1"] = base.design_spec.rho[0]
+        else:
+            design["yaw"] = poles
+    raw["design"] = design
     raw["name"] = out.stem
-    raw["description"] = f"{base.name} on the {output} loop identified on a {flavour} vehicle at {rate_hz:.0f} Hz"
+    raw["description"] = (f"{base.name} on the {output} loop identified on a {flavour} vehicle at {rate_hz:.0f} Hz, "
+                          "poles chosen for it per axis group")
     record: dict[str, Any] = {
         "date": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
         "autopilot": flavour,
@@ -149,12 +198,14 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
     }
     for axis, f in fits.items():
         entry = {"gain": round(f.gain, 4), "delay_s": round(f.delay_s, 4), "vaf_fit": round(f.vaf_fit, 4),
-                 "vaf_check": round(f.vaf_check, 4), "samples": f.samples}
+                 "vaf_check": round(f.vaf_check, 4), "samples": f.samples,
+                 "residual_rms": round(f.residual_rms, 5)}
         if f.order == 1:
             entry["tau_s"] = round(f.tau_s, 5)
         else:
             entry |= {"omega_n_rad_s": round(f.omega_n_rad_s, 4), "zeta": round(f.zeta, 4)}
         record[AXES[axis]] = entry
+    record["design"] = {name: c.record() for name, c in choices.items()}
     raw["identification"] = record
     parse_param_set(raw, out)  # the core's checks: a design that cannot fly is not written
     return raw
@@ -172,8 +223,10 @@ def _write_atomically(path: Path, data: dict[str, Any]) -> None:
         raise UsageError(f"cannot write {path}: {exc.strerror}") from None
 
 
-def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Supervisor], int]) -> int:
-    """Fly the excitation (through ``serve``, the process's signal-handling runner), fit, write the file."""
+def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Supervisor], int],
+                       report: Callable[[dict[str, Any]], None] | None = None) -> int:
+    """Fly the excitation (through ``serve``, the process's signal-handling runner), fit, choose the design,
+    write the file; ``report`` gets the fits and the choice as plain data (``--json``)."""
     if cfg.run.output not in ("rates", "attitude"):
         raise UsageError("offboard identify flies --output rates or attitude (the loops under them)")
     logs: dict[int, tuple[ExcitationLog, float]] = {}
@@ -198,7 +251,15 @@ def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Sup
             "fly calmer air, a larger --amplitude, or check the output mode"
         )
     assert sup.spec is not None and sup.measured_rate_hz is not None
-    data = design_file(pset, cfg.run.output, fits, sup.measured_rate_hz, sup.spec.name, cfg.out)
+    choices = choose_designs(pset, cfg.run.output, fits, sup.measured_rate_hz)
+    for name, c in choices.items():
+        print(f"design {name.replace('_', ' and ')}: closed loop -{c.bandwidth_rad_s:g} rad/s (double), model "
+              f"-{2 * c.bandwidth_rad_s:g}, NDO -{c.ndo_ratio * c.bandwidth_rad_s:g}; margin to "
+              f"{c.checked_delay_samples} samples of delay ({len(c.rejected)} faster refused)", flush=True)
+    data = design_file(pset, cfg.run.output, fits, sup.measured_rate_hz, sup.spec.name, cfg.out, choices)
     _write_atomically(cfg.out, data)
+    if report is not None:
+        report({"file": str(cfg.out), "output": cfg.run.output, "identification": data["identification"],
+                "design": data["design"], "inner_loop": data["inner_loop"]})
     print(f"wrote {cfg.out}: fly it with offboard run --params {cfg.out} --output {cfg.run.output}", flush=True)
     return 0

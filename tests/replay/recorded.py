@@ -117,9 +117,10 @@ def modes(name: str, flavour: str) -> list[tuple[float, str, bool]]:
     return out
 
 
-def refit_identification(name: str, amplitude_deg: float = 10.0) -> dict[str, tuple[Any, dict[str, Any]]]:
+def refit_identification(name: str, amplitude_deg: float = 10.0,
+                         max_delay_s: float = 0.1) -> dict[str, tuple[Any, dict[str, Any]]]:
     """Per axis: (the fit of the doublets cut from recording ``name``, the fit ``name``.live.toml says identify
-    made of them in flight)."""
+    made of them in flight). ``max_delay_s``: the delay bound of the fit (0.1 s, as identify had it live)."""
     import tomllib
 
     from offboard.control.identify import fit_first_order
@@ -132,7 +133,7 @@ def refit_identification(name: str, amplitude_deg: float = 10.0) -> dict[str, tu
     for axis, axis_name in enumerate(AXES):
         start, seg = doublet_train(excitation_rows(name, axis), after, signal, total_s)
         fit = fit_first_order([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
-                              split_s=start / 1000.0 + split_s)
+                              split_s=start / 1000.0 + split_s, max_delay_s=max_delay_s)
         out[axis_name] = (fit, live[axis_name])
         after = start + 1000 * total_s
     return out

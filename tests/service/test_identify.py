@@ -15,7 +15,7 @@ import pytest
 import tomli_w
 from scipy import signal
 
-from offboard.control.params import load_param_set
+from offboard.control.params import load_param_set, resolve_param_path
 from tests.service.conftest import Service, Vehicle
 
 SIM_RATE_I = 10.0  # the bridge's default
@@ -121,8 +121,9 @@ def test_a_100_ms_latency_is_identified_and_flown_with_the_predictor_and_not_wit
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
 ) -> None:
     """SIM_DELAY_S holds every attitude report back 100 ms (estimator + link latency): 10 samples at 100 Hz,
-    beyond the rates design's 7-sample margin. Identified, the delay goes into the file; flown with it the
-    vehicle holds a 5° reference, flown without it the loop leaves its envelope and is handed back."""
+    beyond the rates design's 7-sample margin. Identified, the delay goes into the file and the poles are chosen
+    for it; flown with it the vehicle holds a 5° reference; the shipped design on the same loop, told there is no
+    delay, leaves its envelope and is handed back."""
     v = vehicle("--flavour", "px4")
     set_bridge_param(v, "SIM_DELAY_S", 0.1)
     out = tmp_path / "late.toml"
@@ -130,8 +131,10 @@ def test_a_100_ms_latency_is_identified_and_flown_with_the_predictor_and_not_wit
     raw = tomllib.loads(out.read_text())
     assert raw["identification"]["roll"]["delay_s"] == pytest.approx(0.1, abs=0.012)
     assert raw["inner_loop"]["delay_s"] == pytest.approx(0.1, abs=0.012)
-    blind = tmp_path / "blind.toml"  # the same design, told there is no delay
+    assert raw["identification"]["design"]["roll_pitch"]["checked_delay_samples"] >= 12  # 10 and 50 % more
+    blind = tmp_path / "blind.toml"  # the shipped design on the identified loop, told there is no delay
     raw["inner_loop"]["delay_s"] = 0.0
+    raw["design"] = tomllib.loads(resolve_param_path("rates").read_text())["design"]
     blind.write_text(tomli_w.dumps(raw))
     assert load_param_set(blind).inner_loop.delay_s == 0.0
     results = {}

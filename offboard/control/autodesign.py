@@ -1,0 +1,212 @@
+"""Choosing the design for an identified inner loop, per axis group (pure, no I/O).
+
+`offboard identify` measures each axis' loop (τ or ω_n/ζ, gain, delay, fit residual); this module picks the
+poles the paper leaves to the designer (closed loop, model A(z), NDO) for what was measured, by one rule
+(docs/paper-decisions.md, D17):
+
+* The poles are a ladder in one bandwidth ω (rad/s): closed loop double pole −ω, model A(z) double pole −2ω
+  (the ratio of the shipped presets: −4/−8), NDO pole −r·ω with r ∈ (5, 4, 3, 2) (shipped: 5).
+* A candidate is **kept** only if the loop returns to rest (the controller's own code, :mod:`.margins`) with
+  the NDO **and without it**, on the identified loop with
+  – the delay the predictor assumes, and that delay plus a margin of max(2 samples, 50 % of it);
+  – the loop's τ (or 1/ω_n) 30 % faster and 40 % slower than identified;
+  – the identified gain K (the model assumes 1: ArduCopter's yaw answered 1.8×) and 1.
+* The NDO's pole is capped by the noise the fit left: the observer turns a rate residual σ_r (rad/s) into a
+  command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r whose predicted
+  command noise is at most 10 % of the command limit is taken (r = 2 otherwise).
+* and, on the identified loop itself (τ, K, the predicted delay), the return from an offset overshoots at most
+  15 points more than the same design does on its ideal loop (no delay, K = 1; the matched design's own is
+  ~24 %), NDO on and off: a stable loop can still ring, and this keeps the damping the design was stated with.
+* The fastest ω on the ladder that is kept wins; none kept → :class:`DesignError` (identify writes nothing).
+
+Roll and pitch share one design, chosen for the slower of the two (their loops differ by < 10 % on PX4 and
+ArduPilot); yaw is chosen apart (D16).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Literal
+
+from offboard.control.design import AxisDesigns, ControllerDesign, DesignSpec, design_controller
+from offboard.control.errors import ControlError, DesignError
+from offboard.control.margins import Source, axis_decays_with_delay, axis_overshoot
+from offboard.control.model import AttitudeLoopModel, PlantModel, RateLoopModel, Vec3
+
+__all__ = ["LADDER_RAD_S", "NDO_RATIOS", "AxisLoop", "Choice", "candidate_spec", "choose_axis", "combine", "slower"]
+
+LADDER_RAD_S = (8.0, 6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 1.5, 1.2, 1.0, 0.8, 0.6, 0.5)
+NDO_RATIOS = (5.0, 4.0, 3.0, 2.0)
+TAU_SPREAD = (0.7, 1.0, 1.4)
+DELAY_MARGIN_FRACTION = 0.5
+NOISE_FRACTION = 0.1
+MAX_EXTRA_OVERSHOOT = 0.15
+Output = Literal["rates", "attitude"]
+
+
+@dataclass(frozen=True, slots=True)
+class AxisLoop:
+    """One axis group's identified loop: ``tau_s`` (rates) or ``omega_n_rad_s``/``zeta`` (attitude), its gain,
+    the delay and the rate residual of the fit (rad/s RMS)."""
+
+    output: Output
+    delay_s: float
+    gain: float = 1.0
+    tau_s: float = math.nan
+    omega_n_rad_s: float = math.nan
+    zeta: float = math.nan
+    residual: float = 0.0
+
+    @property
+    def time_constant_s(self) -> float:
+        """τ (rates) or 1/ω_n (attitude): what the spread of :data:`TAU_SPREAD` scales."""
+        return self.tau_s if self.output == "rates" else 1.0 / self.omega_n_rad_s
+
+    def model(self, ts_s: float, scale: float = 1.0) -> PlantModel:
+        if self.output == "rates":
+            return RateLoopModel(self.tau_s * scale, ts_s)
+        return AttitudeLoopModel(self.omega_n_rad_s / scale, self.zeta, ts_s)
+
+
+@dataclass(frozen=True, slots=True)
+class Choice:
+    """What was chosen for one axis group, and why (the file's ``[identification.design]`` record)."""
+
+    bandwidth_rad_s: float
+    ndo_ratio: float
+    design: ControllerDesign
+    predicted_samples: int
+    checked_delay_samples: int
+    predicted_command_noise: float
+    rejected: tuple[str, ...]  # the faster rungs and why each was refused
+
+    def record(self) -> dict[str, Any]:
+        return {
+            "closed_loop_poles_rad_s": [-self.bandwidth_rad_s] * 2,
+            "model_poles_rad_s": [-2.0 * self.bandwidth_rad_s] * 2,
+            "ndo_pole_rad_s": -self.ndo_ratio * self.bandwidth_rad_s,
+            "predicted_samples": self.predicted_samples,
+            "checked_delay_samples": self.checked_delay_samples,
+            "predicted_command_noise": round(self.predicted_command_noise, 5),
+            "rule": "fastest rung of the ladder that returns to rest with and without the NDO on the identified "
+                    "loop, tau -30/+40 %, the identified gain, and the delay + max(2 samples, 50 %) (D17)",
+            "refused": list(self.rejected),
+        }
+
+
+def candidate_spec(base: DesignSpec, omega: float, ratio: float, ts_s: float) -> DesignSpec:
+    """The ladder's rung ω with NDO ratio ``ratio``, in the base's numerator and pre-controller forms."""
+    return DesignSpec.from_poles(
+        ts_s=ts_s,
+        model_poles_rad_s=[-2.0 * omega, -2.0 * omega],
+        closed_loop_poles_rad_s=[-omega, -omega],
+        ndo_pole_rad_s=-ratio * omega,
+        rho1=base.rho[0],
+        model_numerator="unity_dc",
+        precontroller=base.precontroller,
+    )
+
+
+class _Gained:
+    """A plant whose loop answers ``gain`` × the command (the identified K; the model assumes 1)."""
+
+    __slots__ = ("_base", "_g")
+
+    def __init__(self, base: PlantModel, gain: float) -> None:
+        self._base = base
+        g = base.g
+        self._g: Vec3 = (g[0] * gain, g[1] * gain, g[2] * gain)
+
+    @property
+    def ts_s(self) -> float:
+        return self._base.ts_s
+
+    @property
+    def g(self) -> Vec3:
+        return self._g
+
+    def f(self, x1: Vec3, x2: Vec3, omega_r_rad_s: float) -> Vec3:
+        return self._base.f(x1, x2, omega_r_rad_s)
+
+
+def _noise(loop: AxisLoop, ratio: float, omega: float, ts_s: float) -> float:
+    """The command noise the NDO adds from the fit's rate residual (module docstring), rad/s or rad."""
+    gain = 1.0 - math.exp(-ratio * omega * ts_s)
+    return loop.residual * (loop.time_constant_s / ts_s) * math.sqrt(gain / (2.0 - gain))
+
+
+def _kept(design: ControllerDesign, loop: AxisLoop, ts_s: float, predicted: int, extra: int) -> str | None:
+    """None if the candidate returns to rest in every checked case, else the first case that did not."""
+    model = loop.model(ts_s)
+    gains = (1.0,) if abs(loop.gain - 1.0) < 1e-3 else (1.0, loop.gain)
+    src: Source
+    samples = max(3000, round(25.0 / (design_bandwidth(design) * ts_s)))
+    own = axis_overshoot(design, model, 0, source="none", samples=samples)[0]  # the design's own, ideal case
+    for src in ("none", "ndo"):
+        over = axis_overshoot(design, model, predicted, source=src, predicted_samples=predicted, samples=samples,
+                              plant=_Gained(model, loop.gain))[0]
+        if over > own + MAX_EXTRA_OVERSHOOT:
+            what = "NDO on" if src == "ndo" else "NDO off"
+            return (f"overshoots {over * 100:.0f} % with {what} on the identified loop (its own, ideal: "
+                    f"{own * 100:.0f} %; at most {MAX_EXTRA_OVERSHOOT * 100:.0f} points more)")
+        for scale in TAU_SPREAD:
+            for k in gains:
+                plant: PlantModel = _Gained(loop.model(ts_s, scale), k)
+                for n in (predicted, predicted + extra):
+                    ok = axis_decays_with_delay(design, model, n, source=src, predicted_samples=predicted,
+                                                samples=samples, plant=plant)[0]
+                    if not ok:
+                        what = "NDO on" if src == "ndo" else "NDO off"
+                        return f"does not return to rest with {what}, time constant x{scale:g}, gain {k:g}, delay {n}"
+    return None
+
+
+def design_bandwidth(design: ControllerDesign) -> float:
+    """The slowest closed-loop pole's rate, rad/s (how long the decay check has to run)."""
+    return min(-math.log(abs(z)) / design.ts_s for z in design.closed_loop_poles)
+
+
+def choose_axis(loop: AxisLoop, base: DesignSpec, ts_s: float, command_limit: float,
+                ladder: Sequence[float] = LADDER_RAD_S) -> Choice:
+    """The fastest rung kept for ``loop`` at ``ts_s`` (module docstring); DesignError if none is."""
+    predicted = round(loop.delay_s / ts_s)
+    extra = max(2, math.ceil(DELAY_MARGIN_FRACTION * predicted))
+    rejected: list[str] = []
+    for omega in ladder:
+        ratios = [r for r in NDO_RATIOS if _noise(loop, r, omega, ts_s) <= NOISE_FRACTION * command_limit]
+        ratio = ratios[0] if ratios else NDO_RATIOS[-1]
+        try:
+            design = design_controller(candidate_spec(base, omega, ratio, ts_s))
+        except ControlError as exc:
+            rejected.append(f"-{omega:g} rad/s: {exc}")
+            continue
+        why = _kept(design, loop, ts_s, predicted, extra)
+        if why is None:
+            return Choice(omega, ratio, design, predicted, predicted + extra, _noise(loop, ratio, omega, ts_s),
+                          tuple(rejected))
+        rejected.append(f"-{omega:g} rad/s (NDO x{ratio:g}): {why}")
+    raise DesignError(
+        f"no design on the ladder ({ladder[0]:g} … {ladder[-1]:g} rad/s) has margin on this loop "
+        f"({_describe(loop)}): {rejected[-1] if rejected else 'empty ladder'}"
+    )
+
+
+def _describe(loop: AxisLoop) -> str:
+    core = (f"tau {loop.tau_s * 1000:.0f} ms" if loop.output == "rates"
+            else f"omega_n {loop.omega_n_rad_s:.2f} rad/s, zeta {loop.zeta:.2f}")
+    return f"{core}, gain {loop.gain:.2f}, delay {loop.delay_s * 1000:.0f} ms"
+
+
+def combine(tilt: Choice, yaw: Choice) -> AxisDesigns:
+    return AxisDesigns(tilt.design, tilt.design, yaw.design)
+
+
+def slower(a: AxisLoop, b: AxisLoop) -> AxisLoop:
+    """Roll's and pitch's shared loop: the slower time constant, the longer delay, the larger gain error and
+    residual of the two."""
+    pick = a if a.time_constant_s >= b.time_constant_s else b
+    gain = a.gain if abs(a.gain - 1.0) >= abs(b.gain - 1.0) else b.gain
+    return replace(pick, delay_s=max(a.delay_s, b.delay_s), gain=gain, residual=max(a.residual, b.residual))
+
