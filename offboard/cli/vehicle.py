@@ -8,11 +8,14 @@ import dataclasses
 import logging
 import math
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from offboard.cli.common import nonnegative_float, positive_float, positive_int
 from offboard.errors import UsageError
 from offboard.link.security_args import add_security_args, security_from_args
+
+if TYPE_CHECKING:
+    from offboard.control.controller import Law
 
 __all__ = ["add_vehicle_args", "default_params", "go_realtime", "parse_axes", "run_config"]
 
@@ -26,6 +29,13 @@ def add_vehicle_args(p: argparse.ArgumentParser) -> None:
                      help="rates: body-rate setpoints (default); attitude: attitude setpoints; "
                      "actuator: torque channels (sim-bridge only)")
     p.add_argument("--params", help="parameter file or shipped set (default: the shipped design for --output)")
+    p.add_argument("--law", choices=["paper", "p", "autopilot"], default="paper",
+                   help="paper: the NDO + I/O-linearizing controller (default); the baselines, flown the same way: "
+                   "p: a proportional attitude loop on body rates (rates output; gains by the 60° phase-margin "
+                   "rule on the file's inner loop, or --p-gain), autopilot: the reference as the attitude "
+                   "setpoint, the autopilot's own controller (attitude output)")
+    p.add_argument("--p-gain", type=positive_float, nargs=3, metavar=("ROLL", "PITCH", "YAW"),
+                   help="--law p: the gains, 1/s (default: the phase-margin rule, offboard.control.baseline)")
     p.add_argument("--rate", type=positive_float, metavar="HZ",
                      help="the ATTITUDE rate to ask for (default: the design's sample rate)")
     p.add_argument("--attitude-filter-s", type=nonnegative_float,
@@ -90,7 +100,21 @@ def run_config(args: argparse.Namespace) -> tuple[Any, Any]:
     pset = load_param_set(args.params or default_params(args.output or "rates", args.rate))
     if args.attitude_filter_s is not None:
         pset = dataclasses.replace(pset, attitude_filter_s=args.attitude_filter_s)
-    output = args.output or pset.inner_loop.output or "rates"
+    law: Law = getattr(args, "law", "paper")
+    from offboard.service.modes import LAW_OUTPUT, check_law
+
+    output = args.output or LAW_OUTPUT.get(law) or pset.inner_loop.output or "rates"
+    check_law(law, output)
+    p_gain = (0.0, 0.0, 0.0)
+    if getattr(args, "p_gain", None) is not None:
+        if law != "p":
+            raise UsageError("--p-gain is the gain of --law p")
+        p_gain = tuple(args.p_gain)
+    elif law == "p":
+        from offboard.control.baseline import p_gains
+
+        k = [float(pset.identification.get(a, {}).get("gain", 1.0)) for a in ("roll", "pitch", "yaw")]
+        p_gain = p_gains(pset.inner_loop, (k[0], k[1], k[2]))
     tilt = math.radians(args.max_tilt_deg)
     if not tilt < math.radians(80.0):
         raise UsageError("--max-tilt-deg must be < 80")
@@ -126,7 +150,11 @@ def run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         mqtt=getattr(args, "mqtt", None),
         mqtt_reference=getattr(args, "mqtt_reference", False),
         security=security_from_args(args),
+        law=law,
+        p_gain=p_gain,
     )
+    if law == "p":
+        logging.getLogger("offboard").info("law p: K_p = %.2f, %.2f, %.2f 1/s (roll, pitch, yaw)", *p_gain)
     return pset, config
 
 

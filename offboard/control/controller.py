@@ -24,15 +24,19 @@ from offboard.control.ndo import DisturbanceObserver
 from offboard.control.precontroller import PreController
 
 __all__ = [
+    "LAWS",
     "AttitudeController",
     "AttitudeMeasurement",
     "ControlOutput",
     "Delays",
     "DisturbanceSource",
+    "Law",
     "delays_of",
 ]
 
 DisturbanceSource = Literal["ndo", "none", "known"]
+Law = Literal["paper", "p", "autopilot"]
+LAWS: tuple[Law, ...] = ("paper", "p", "autopilot")
 Delays = tuple[int, int, int]
 _INF3: Vec3 = (math.inf, math.inf, math.inf)
 _TWO_PI = 2.0 * math.pi
@@ -81,11 +85,13 @@ class AttitudeController:
         "_history",
         "_hold_zero",
         "_last_u",
+        "_law",
         "_limits",
         "_match_u",
         "_model",
         "_ndo",
         "_nmax",
+        "_p_gain",
         "_pre",
         "_rho",
         "_source",
@@ -103,8 +109,14 @@ class AttitudeController:
         disturbance: DisturbanceSource = "ndo",
         delay_samples: int | Delays = 0,
         attitude_filter_s: float = 0.0,
+        law: Law = "paper",
+        p_gain: Vec3 = (0.0, 0.0, 0.0),
     ) -> None:
-        """``delay_samples`` n > 0 (one for all axes, or roll, pitch, yaw): the command reaches the loop below
+        """``law``: ``"paper"`` flies the NDO + I/O-linearizing law; the baselines it is compared with
+        (:mod:`offboard.control.baseline`) fly through the same service: ``"p"``, u = K_p ⊙ (r − Ξ) (a
+        classical proportional attitude loop on the rate setpoint), ``"autopilot"``, u = r (the reference
+        angles sent as the setpoint: the autopilot's own attitude controller). Both clamp to ``u_limit``.
+        ``delay_samples`` n > 0 (one for all axes, or roll, pitch, yaw): the command reaches the loop below
         n samples late (link + autopilot); the law then acts on the state predicted n samples ahead (a
         predictor, see :meth:`step`). ``attitude_filter_s`` > 0: the measured angles pass a complementary filter
         with that time constant before the law and the NDO see them (:mod:`offboard.control.attitude_filter`, D14)."""
@@ -118,6 +130,12 @@ class AttitudeController:
             raise ParameterError(f"saturation limits must be > 0 (inf for none), got {u_limit!r}")
         if disturbance not in ("ndo", "none", "known"):
             raise ParameterError(f"disturbance source must be ndo, none or known, got {disturbance!r}")
+        if law not in LAWS:
+            raise ParameterError(f"law must be one of {', '.join(LAWS)}, got {law!r}")
+        if law == "p" and not all(math.isfinite(k) and k > 0.0 for k in p_gain):
+            raise ParameterError(f"the P law needs a finite gain > 0 per axis, got {p_gain!r}")
+        self._law: Law = law
+        self._p_gain: Vec3 = p_gain
         delays = delays_of(delay_samples)
         self._delay = delays
         self._nmax = max(delays)
@@ -142,6 +160,14 @@ class AttitudeController:
         self._last_u: Vec3 | None = None  # the last command applied (for a bumpless retune)
         self._match_u: Vec3 | None = None  # set by retuned(): the next step continues from this command
         self._limits = (u_limit, d_hat_bound_rad_s2, disturbance, delays, attitude_filter_s)
+
+    @property
+    def law(self) -> Law:
+        return self._law
+
+    @property
+    def p_gain(self) -> Vec3:
+        return self._p_gain
 
     @property
     def design(self) -> AxisDesigns:
@@ -232,6 +258,8 @@ class AttitudeController:
             disturbance=old_src if disturbance is None else disturbance,
             delay_samples=old_delay if delay_samples is None else delay_samples,
             attitude_filter_s=old_filter if attitude_filter_s is None else attitude_filter_s,
+            law=self._law,
+            p_gain=self._p_gain,
         )
         if abs(new._ts - self._ts) > 1e-12 * self._ts:
             raise DesignError("the sampling time cannot change by a retune; build a new controller")
@@ -251,6 +279,8 @@ class AttitudeController:
         reference_rad: Vec3 = (0.0, 0.0, 0.0),
         known_disturbance_rad_s2: Vec3 | None = None,
     ) -> ControlOutput:
+        if self._law != "paper":
+            return self._baseline(meas, reference_rad)
         ts = self._ts
         rate = meas.euler_rate_rad_s
         ang = self._filter.update(meas.euler_rad, rate)
@@ -369,6 +399,29 @@ class AttitudeController:
             measured_error,
             True,
         )
+
+    def _baseline(self, meas: AttitudeMeasurement, reference_rad: Vec3) -> ControlOutput:
+        """The baselines (``law`` "p" or "autopilot"): no model, no observer, the raw measurement."""
+        ang = meas.euler_rad
+        error = (
+            (reference_rad[0] - ang[0] + math.pi) % _TWO_PI - math.pi,
+            (reference_rad[1] - ang[1] + math.pi) % _TWO_PI - math.pi,
+            (reference_rad[2] - ang[2] + math.pi) % _TWO_PI - math.pi,
+        )
+        if not math.isfinite(error[0] + error[1] + error[2]):
+            return self._invalid(error)
+        k = self._p_gain
+        dem = ((k[0] * error[0], k[1] * error[1], k[2] * error[2]) if self._law == "p" else reference_rad)
+        lim = self._u_limit
+        u = [0.0, 0.0, 0.0]
+        sat = [False, False, False]
+        for a in range(3):
+            u[a] = max(-lim[a], min(lim[a], dem[a]))
+            sat[a] = u[a] != dem[a]
+        applied = (u[0], u[1], u[2])
+        self._last_u = applied
+        zero = (0.0, 0.0, 0.0)
+        return ControlOutput(applied, dem, zero, zero, (sat[0], sat[1], sat[2]), error, True)
 
     def _invalid(self, error: Vec3) -> ControlOutput:
         zero = (0.0, 0.0, 0.0)

@@ -13,7 +13,8 @@ A parameter file has these tables (see params/paper.toml for a commented example
 * ``[scenario]``   the offline experiment (read by :mod:`offboard.experiments.scenario`).
 * ``[inner_loop]`` the autopilot's loops under ``rates`` / ``attitude`` output (:class:`InnerLoopConfig`).
 * ``[interpretation]`` free text: which reading of the paper the set uses, and why.
-* ``[identification]`` the record `offboard identify` leaves (fits, quality, date); not read.
+* ``[identification]`` the record `offboard identify` leaves (fits, quality, date, the design chosen); the
+                   identified gains set the P baseline's (`--law p`), nothing else reads it.
 * ``[tuned]``      live-tuned values `offboard run` keeps (applied only with ``--resume-params``).
 """
 
@@ -199,6 +200,7 @@ class ParamSet:
     scenario: Mapping[str, Any] = field(default_factory=dict)
     interpretation: Mapping[str, Any] = field(default_factory=dict)
     yaw_design_spec: DesignSpec | None = None  # ``[design.yaw]``: yaw's own design (D16)
+    identification: Mapping[str, Any] = field(default_factory=dict)  # identify's record (the P law reads gains)
 
     @property
     def controller_vehicle(self) -> VehicleParams:
@@ -353,6 +355,7 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
         scenario=dict(raw.get("scenario", {})),
         interpretation=dict(raw.get("interpretation", {})),
         yaw_design_spec=yaw_spec,
+        identification=dict(raw.get("identification", {})),
     )
     pset.design_at()  # refuse an unusable design at load time
     return pset

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from offboard.control.controller import AttitudeController
+from offboard.control.controller import AttitudeController, Law
 from offboard.control.errors import DesignError, ParameterError
 from offboard.control.model import AttitudeLoopModel, PlantModel, RateLoopModel, TorqueModel, Vec3
 from offboard.control.params import InnerLoopConfig, ParamSet
@@ -23,9 +23,18 @@ from offboard.control.vehicle import VehicleParams
 from offboard.errors import UsageError
 from offboard.service.output import ActuatorOutput, AttitudeOutput, OutputEncoder, RatesOutput
 
-__all__ = ["OUTPUT_MODES", "OutputSetup", "flight_controller", "output_setup"]
+__all__ = ["LAW_OUTPUT", "OUTPUT_MODES", "OutputSetup", "check_law", "flight_controller", "output_setup"]
 
 OUTPUT_MODES = ("actuator", "rates", "attitude")
+LAW_OUTPUT = {"p": "rates", "autopilot": "attitude"}  # the output mode each baseline flies
+
+
+def check_law(law: str, output: str) -> None:
+    """UsageError unless ``law`` can fly in ``output`` mode (the P loop sends rates, the autopilot's own loop
+    takes attitude setpoints)."""
+    need = LAW_OUTPUT.get(law)
+    if need is not None and output != need:
+        raise UsageError(f"--law {law} flies --output {need} (got --output {output})")
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,9 +89,12 @@ def output_setup(
 
 
 def flight_controller(
-    pset: ParamSet, output: str, ts_s: float, hover_thrust: float
+    pset: ParamSet, output: str, ts_s: float, hover_thrust: float, *, law: Law = "paper",
+    p_gain: Vec3 = (0.0, 0.0, 0.0),
 ) -> tuple[OutputSetup, AttitudeController]:
-    """The setup and the controller ``pset`` flies in ``output`` mode at ``ts_s`` (DesignError if it cannot)."""
+    """The setup and the controller ``pset`` flies in ``output`` mode at ``ts_s`` (DesignError if it cannot);
+    ``law``/``p_gain``: a baseline instead of the paper's law (:mod:`offboard.control.baseline`)."""
+    check_law(law, output)
     sat = pset.limits.saturation[0]
     setup = output_setup(
         output, pset.inner_loop, ts_s, vehicle=pset.controller_vehicle,
@@ -96,6 +108,8 @@ def flight_controller(
             d_hat_bound_rad_s2=pset.limits.d_hat_bound_rad_s2,
             delay_samples=pset.inner_loop.delay_samples(ts_s) if output != "actuator" else 0,
             attitude_filter_s=pset.attitude_filter_s,
+            law=law,
+            p_gain=p_gain,
         )
     except (DesignError, ParameterError) as exc:
         raise DesignError(f"the design cannot fly at {1.0 / ts_s:.1f} Hz: {exc}") from None

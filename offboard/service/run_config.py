@@ -6,6 +6,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from offboard.control.controller import Law
+from offboard.control.model import Vec3
 from offboard.link.security import LinkSecurity
 from offboard.service.flight import Envelope
 from offboard.service.reference import Reference
@@ -42,4 +44,6 @@ class RunConfig:
     mqtt: str | None = None  # mqtt://HOST:PORT: JSON telemetry per vehicle sysid
     mqtt_reference: bool = False  # take reference offsets from offboard/SYSID/reference
     security: LinkSecurity = field(default_factory=LinkSecurity)  # signing key, sysid allowlist
+    law: Law = "paper"  # the paper's controller, or a baseline flown the same way (offboard.control.baseline)
+    p_gain: Vec3 = (0.0, 0.0, 0.0)  # the P law's gain per axis, 1/s
 

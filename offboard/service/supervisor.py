@@ -202,7 +202,8 @@ class Supervisor:
         await request_stream(s, self.spec, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, POSITION_RATE_HZ, required=False)
 
     def _build_setup(self, ts_s: float, hover: float) -> tuple[OutputSetup, AttitudeController]:
-        return flight_controller(self.pset, self.config.output, ts_s, hover)
+        cfg = self.config
+        return flight_controller(self.pset, cfg.output, ts_s, hover, law=cfg.law, p_gain=cfg.p_gain)
 
     def _build_loop(self, ts_s: float, vertical: VerticalLoop) -> FlightLoop:
         setup, ctl = self._build_setup(ts_s, vertical.hover_thrust)
@@ -241,6 +242,8 @@ class Supervisor:
             rate_hz=self.measured_rate_hz or 1.0 / loop.controller.ts_s,
             in_control=lambda: loop.in_control,
             telemetry_hz=cfg.telemetry_hz,
+            law=cfg.law,
+            p_gain=cfg.p_gain,
         )
         store = TuneStore(self.pset, cfg.tune_state) if cfg.persist else None
         self.live = live = LiveParams(

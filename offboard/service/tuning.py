@@ -23,14 +23,16 @@ import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 
-from offboard.control.controller import AttitudeController
+from offboard.control.controller import AttitudeController, Law
 from offboard.control.design import AxisDesigns, ControllerDesign, DesignSpec, design_controller, rediscretize
 from offboard.control.errors import ControlError
+from offboard.control.model import Vec3
 from offboard.control.params import InnerLoopConfig, ParamSet
 from offboard.control.stability import quadratic_roots
+from offboard.errors import UsageError
 from offboard.link.params import Flavour, Kind, ParamError, ParamSpec, ParamTable, shortest_float32
 from offboard.service.flight import Envelope
-from offboard.service.modes import OutputSetup, output_setup
+from offboard.service.modes import OutputSetup, check_law, output_setup
 
 __all__ = ["NOT_IN_FLIGHT", "OUTPUT_CODES", "Recipe", "Tuner", "offline_tuner"]
 
@@ -167,8 +169,12 @@ class Tuner:
         telemetry_hz: float = 10.0,
         attitude_filter_s: float | None = None,
         initial: Mapping[str, float] | None = None,
+        law: Law = "paper",
+        p_gain: Vec3 = (0.0, 0.0, 0.0),
     ) -> None:
         self.pset = pset
+        self.law: Law = law
+        self.p_gain: Vec3 = p_gain
         self.ts_s = ts_s
         self._in_control = in_control
         self._allowed_outputs = {output} if output == "actuator" else {"rates", "attitude"}
@@ -282,9 +288,12 @@ class Tuner:
                 "disturbance": "ndo" if v["NDO_ON"] else "none",
                 "delay_samples": inner.delay_samples(ts) if output != "actuator" else 0,
                 "attitude_filter_s": v["ATT_FILT_S"],
+                "law": self.law,
+                "p_gain": self.p_gain,
             }
+            check_law(self.law, output)
             AttitudeController(design, setup.model, **kw)  # type: ignore[arg-type]  # the core's checks
-        except (ControlError, ValueError) as exc:
+        except (ControlError, ValueError, UsageError) as exc:
             raise ParamError(str(exc).split("\n")[0]) from None
         env_tilt = math.radians(v["ENV_TILT_DEG"])
         ref = (math.radians(v["REF_ROLL"]), math.radians(v["REF_PITCH"]), math.radians(v["REF_YAW"]))
@@ -414,7 +423,7 @@ class Tuner:
             self.pset, design, ts_s=1.0 / rate_hz, output=_OUTPUT_NAMES[int(v["OUT_MODE"])],
             flavour=self.table.flavour, hover_thrust=v["THR_HOVER"], envelope=applied.envelope,
             stale_s=v["STALE_S"], rate_hz=rate_hz, in_control=self._in_control, telemetry_hz=v["TLM_RATE_HZ"],
-            initial={k: x for k, x in v.items() if k != "CTL_RATE_HZ"},
+            initial={k: x for k, x in v.items() if k != "CTL_RATE_HZ"}, law=self.law, p_gain=self.p_gain,
         )
 
     def apply_all(self, values: Mapping[str, float]) -> list[str]:

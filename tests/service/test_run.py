@@ -392,3 +392,38 @@ def test_without_params_the_preset_nearest_the_asked_rate_is_flown(
     s = service("--connect", v.url, "--configure", "--rate", "250")
     s.wait_for(r"design flown at its own T = 4\.00 ms \(rates_250hz\)", 10)
     assert s.stop(signal.SIGINT)[0] == 0
+
+
+@pytest.mark.long
+@pytest.mark.parametrize(("law", "output"), [("p", "rates"), ("autopilot", "attitude")])
+def test_the_baselines_fly_through_the_same_service(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path, law: str, output: str
+) -> None:
+    """`--law p` / `--law autopilot`: engaged, climbed and handed back like ours, holding a 10° roll step."""
+    v = vehicle("--flavour", "px4")
+    steps = write(tmp_path / "steps.csv", "t_s,roll_deg,pitch_deg,yaw_deg\n0,0,0,0\n4,10,0,0\n")
+    s = service("--connect", v.url, "--engage", "--arm", "--takeoff", "3", "--configure", "--ref-file", str(steps),
+                "--law", law)
+    if law == "p":
+        s.wait_for(r"law p: K_p = [\d.]+, [\d.]+, [\d.]+ 1/s", 10)
+    s.wait_for(rf"in control: {output} output", 20)
+    v.drain()
+    att = [m for m in v.attitudes(8.0) if m.get_type() == "ATTITUDE"]
+    t0 = att[0].time_boot_ms
+    held = [math.degrees(m.roll) for m in att if 6.5 <= (m.time_boot_ms - t0) / 1000.0 <= 8.0]
+    assert held and min(held) > 9.0 and max(held) < 11.0, held
+    assert s.stop(signal.SIGINT)[0] == 0, s.output
+    assert "handed back: the vehicle is in LOITER, armed" in s.output
+
+
+def test_a_baseline_in_the_wrong_output_mode_is_refused() -> None:
+    import subprocess
+    import sys
+
+    for law, output in (("p", "attitude"), ("autopilot", "rates")):
+        out = subprocess.run([sys.executable, "-m", "offboard.cli", "run", "--law", law, "--output", output],
+                             check=False, capture_output=True, text=True, timeout=60)
+        assert out.returncode == 2 and f"--law {law} flies --output" in out.stderr, out.stderr
+    out = subprocess.run([sys.executable, "-m", "offboard.cli", "run", "--p-gain", "1", "2", "3"],
+                         check=False, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "--p-gain is the gain of --law p" in out.stderr

@@ -14,15 +14,16 @@ from tests.service.conftest import Service, write
 from tests.sitl.conftest import Gcs
 
 # Reference steps, s from engagement: roll 10°, pitch 10°, yaw 20° (from the heading held at engage).
-STEPS = ("t_s,roll_deg,pitch_deg,yaw_deg\n0,0,0,0\n8,10,0,0\n14,0,0,0\n18,0,10,0\n24,0,0,0\n28,0,0,20\n36,0,0,0\n")
-WINDOWS = (  # (axis, from, to, reference deg): 3-6 s after each step, the hold being judged
+STEPS = ("t_s,roll_deg,pitch_deg,yaw_deg\n0,0,0,0\n8,10,0,0\n14,0,0,0\n18,0,10,0\n24,0,0,0\n26,0,0,20\n36,0,0,0\n")
+WINDOWS = (  # (axis, from, to, reference deg): the hold being judged, 3-6 s after a roll/pitch step and 5-10 s
+    # after a yaw step (yaw's loop is 5-20x slower than roll's on both autopilots: its design is too, D17)
     ("roll", 11.0, 14.0, 10.0), ("pitch", 21.0, 24.0, 10.0), ("yaw", 31.0, 36.0, 20.0),
-    ("roll", 39.0, 42.0, 0.0), ("pitch", 39.0, 42.0, 0.0), ("yaw", 39.0, 42.0, 0.0),
+    ("roll", 39.0, 42.0, 0.0), ("pitch", 39.0, 42.0, 0.0), ("yaw", 41.0, 45.0, 0.0),
 )
-FLIGHT_S = 43.0
-# Tolerances, from the flights of 2026-12-19 (tests/data/sitl/README.md): roll and pitch held their 10° steps
-# with a spread of 0.04-0.08° (PX4 SIH, identified design) — every sample within 1° is ten times that, far inside
-# what a pilot calls holding attitude, and outside what a limit cycle or a slow drift leaves; yaw's loop is 8-20×
+FLIGHT_S = 45.0
+# Tolerances, from the flights of 2026-12-19 and -21 (tests/data/sitl/README.md): roll and pitch held their 10° steps
+# with a spread of 0.03-0.08° (PX4 SIH, identified design) — every sample within 1° is ten times that, far inside
+# what a pilot calls holding attitude, and outside what a limit cycle or a slow drift leaves; yaw's loop is 5-20×
 # slower and noisier, so its mean must be within 1° and every sample within 3°.
 TOL_DEG = {"roll": 1.0, "pitch": 1.0, "yaw": 3.0}
 MEAN_TOL_DEG = {"roll": 0.5, "pitch": 0.5, "yaw": 1.0}
@@ -52,7 +53,7 @@ def judge(msgs: list[Any], output: str) -> dict[str, Any]:
     att = [m for m in msgs if m.get_type() == "ATTITUDE"]
     assert att, "no ATTITUDE on the ground station's link"
     t = np.array([m._since_engage for m in att])
-    yaw = unwrap_deg([m.yaw for m in att])
+    yaw = unwrap_deg([math.degrees(m.yaw) for m in att])  # degrees in, degrees out
     heading = float(np.mean(yaw[(t >= 0.0) & (t < 1.0)])) if np.any((t >= 0.0) & (t < 1.0)) else float(yaw[0])
     series = {"roll": np.degrees([m.roll for m in att]), "pitch": np.degrees([m.pitch for m in att]),
               "yaw": yaw - heading}
