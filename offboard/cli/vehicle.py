@@ -61,17 +61,12 @@ def add_vehicle_args(p: argparse.ArgumentParser) -> None:
     rt.add_argument("--cpu", metavar="LIST", help="pin the service to these cores, e.g. 3 or 2-3")
 
 
-_DEFAULT_RUN_PARAMS = {"rates": "rates", "attitude": "attitude", "actuator": "flyable"}
-_PRESET_RATES_HZ = {50: "_50hz", 100: "", 250: "_250hz"}  # rates / attitude presets, NDO chosen per rate
-
-
 def default_params(output: str, rate_hz: float | None) -> str:
-    """The shipped design for ``output``: for rates/attitude the preset nearest the asked rate (100 Hz if none)."""
-    base = _DEFAULT_RUN_PARAMS[output]
-    if output == "actuator":
-        return base
-    nearest = min(_PRESET_RATES_HZ, key=lambda hz: abs(hz - (rate_hz or 100.0)))
-    return base + _PRESET_RATES_HZ[nearest]
+    """The shipped design for ``output`` before the autopilot is known (the service picks the autopilot's own
+    preset at the handshake when there is one: offboard.service.presets)."""
+    from offboard.service.presets import preset_name
+
+    return preset_name(output, rate_hz)
 
 
 def run_config(args: argparse.Namespace) -> tuple[Any, Any]:
@@ -105,16 +100,11 @@ def run_config(args: argparse.Namespace) -> tuple[Any, Any]:
 
     output = args.output or LAW_OUTPUT.get(law) or pset.inner_loop.output or "rates"
     check_law(law, output)
-    p_gain = (0.0, 0.0, 0.0)
+    p_gain = None
     if getattr(args, "p_gain", None) is not None:
         if law != "p":
             raise UsageError("--p-gain is the gain of --law p")
-        p_gain = tuple(args.p_gain)
-    elif law == "p":
-        from offboard.control.baseline import p_gains
-
-        k = [float(pset.identification.get(a, {}).get("gain", 1.0)) for a in ("roll", "pitch", "yaw")]
-        p_gain = p_gains(pset.inner_loop, (k[0], k[1], k[2]))
+        p_gain = (args.p_gain[0], args.p_gain[1], args.p_gain[2])
     tilt = math.radians(args.max_tilt_deg)
     if not tilt < math.radians(80.0):
         raise UsageError("--max-tilt-deg must be < 80")
@@ -152,9 +142,9 @@ def run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         security=security_from_args(args),
         law=law,
         p_gain=p_gain,
+        flavour_preset=args.params is None,
+        attitude_filter_s=args.attitude_filter_s,
     )
-    if law == "p":
-        logging.getLogger("offboard").info("law p: K_p = %.2f, %.2f, %.2f 1/s (roll, pitch, yaw)", *p_gain)
     return pset, config
 
 

@@ -36,6 +36,7 @@ from offboard.control.model import Vec3
 from offboard.link.frames import quat_from_euler
 from offboard.link.mavlink import AttitudeFields, MAVLinkMessage, attitude_of
 from offboard.service.modes import OutputSetup
+from offboard.service.oscillation import OscillationWatch
 from offboard.service.output import (
     ATTITUDE_IGNORE,
     NO_ROTATION,
@@ -166,6 +167,7 @@ class FlightLoop:
         self.telemetry: StepSink | None = None  # controller internals, built only for the steps it wants
         self._staged: tuple[OutputSetup, Callable[[AttitudeController], AttitudeController]] | None = None
         self.retunes = 0
+        self.oscillation = OscillationWatch()  # every axis, yaw included: a limit cycle is a trip
 
     # -- supervisor's side ------------------------------------------------------------------
     def take_control(self, climb_to_m: float | None = None) -> None:
@@ -310,6 +312,10 @@ class FlightLoop:
         worst = max(abs(err[0]) if ax[0] else 0.0, abs(err[1]) if ax[1] else 0.0, abs(err[2]) if ax[2] else 0.0)
         if worst > env.divergence_error_rad:
             self._trip(f"diverged (attitude error {math.degrees(worst):.1f}° on a flown axis)")
+        osc = self.oscillation.update(now_s, (err[0] if ax[0] else 0.0, err[1] if ax[1] else 0.0,
+                                              err[2] if ax[2] else 0.0))
+        if osc is not None:
+            self._trip(osc.describe())
         st.controlled += 1
         self._send_u(u, euler, now_s, t_ms)
         sink = self.telemetry
@@ -330,6 +336,7 @@ class FlightLoop:
                 self._on_ground_below_m = alt + LIFT_OFF_M if math.isfinite(alt) else None
                 self._climb_to_m = None
             self._engage_ms = t_ms
+            self.oscillation.reset()
         self.controller.reset()
         self.controller.engage(meas)
         self._needs_reset = False

@@ -45,5 +45,7 @@ class RunConfig:
     mqtt_reference: bool = False  # take reference offsets from offboard/SYSID/reference
     security: LinkSecurity = field(default_factory=LinkSecurity)  # signing key, sysid allowlist
     law: Law = "paper"  # the paper's controller, or a baseline flown the same way (offboard.control.baseline)
-    p_gain: Vec3 = (0.0, 0.0, 0.0)  # the P law's gain per axis, 1/s
+    p_gain: Vec3 | None = None  # the P law's gain per axis, 1/s (None: the rule, on the loop of the set flown)
+    flavour_preset: bool = False  # no --params: fly the autopilot's own preset once it is known
+    attitude_filter_s: float | None = None  # --attitude-filter-s, over the set's (kept for a preset chosen later)
 

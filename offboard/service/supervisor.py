@@ -30,12 +30,15 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import time
 from collections.abc import Awaitable, Callable
 
+from offboard.control.baseline import p_gains
 from offboard.control.controller import AttitudeController
-from offboard.control.params import ParamSet
+from offboard.control.model import Vec3
+from offboard.control.params import ParamSet, load_param_set
 from offboard.errors import ConfigurationError, HandBackError, IdentificationError
 from offboard.link.flavours import FlavourSpec
 from offboard.link.mavlink import mavlink
@@ -50,6 +53,7 @@ from offboard.service.live import LiveParams
 from offboard.service.modes import OutputSetup, flight_controller
 from offboard.service.mqtt import MqttLink
 from offboard.service.param_store import TuneStore
+from offboard.service.presets import preset_name
 from offboard.service.rate import change_rate, measure_rate_and_carry_design
 from offboard.service.run_config import RunConfig
 from offboard.service.telemetry import Telemetry
@@ -192,6 +196,8 @@ class Supervisor:
         """Meet the vehicle, build the loop on its answers, subscribe it and ask for its streams."""
         s = self.session
         self.spec, vertical = await meet_vehicle(s, self.config, self.pset)
+        if self.config.flavour_preset:
+            self._use_preset(self.spec.name)
         rate = self.config.rate_hz or 1.0 / self.pset.ts_s
         self.loop = self._build_loop(1.0 / rate, vertical)
         unsub.append(s.subscribe_attitude(self.loop.on_sample))
@@ -201,9 +207,33 @@ class Supervisor:
         await request_stream(s, self.spec, M.MAVLINK_MSG_ID_ATTITUDE, rate, required=True)
         await request_stream(s, self.spec, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, POSITION_RATE_HZ, required=False)
 
+    def _use_preset(self, flavour: str) -> None:
+        """No --params: the autopilot's own shipped set, where there is one (offboard.service.presets)."""
+        cfg = self.config
+        name = preset_name(cfg.output, cfg.rate_hz, flavour)
+        if name != self.pset.name:
+            pset = load_param_set(name)
+            if cfg.attitude_filter_s is not None:
+                pset = dataclasses.replace(pset, attitude_filter_s=cfg.attitude_filter_s)
+            self.pset = pset
+        log.info("parameter set %s (no --params: the preset for %s on %s)", self.pset.name, cfg.output, flavour)
+
+    @property
+    def p_gain(self) -> Vec3:
+        """The P law's gains: --p-gain, else the 60° phase-margin rule on the set's loop and identified gains."""
+        if self.config.p_gain is not None:
+            return self.config.p_gain
+        if self.config.law != "p":
+            return (0.0, 0.0, 0.0)
+        ident = self.pset.identification
+        k = [float(ident.get(a, {}).get("gain", 1.0)) for a in ("roll", "pitch", "yaw")]
+        return p_gains(self.pset.inner_loop, (k[0], k[1], k[2]))
+
     def _build_setup(self, ts_s: float, hover: float) -> tuple[OutputSetup, AttitudeController]:
         cfg = self.config
-        return flight_controller(self.pset, cfg.output, ts_s, hover, law=cfg.law, p_gain=cfg.p_gain)
+        if cfg.law == "p":
+            log.info("law p: K_p = %.2f, %.2f, %.2f 1/s (roll, pitch, yaw)", *self.p_gain)
+        return flight_controller(self.pset, cfg.output, ts_s, hover, law=cfg.law, p_gain=self.p_gain)
 
     def _build_loop(self, ts_s: float, vertical: VerticalLoop) -> FlightLoop:
         setup, ctl = self._build_setup(ts_s, vertical.hover_thrust)
@@ -243,7 +273,7 @@ class Supervisor:
             in_control=lambda: loop.in_control,
             telemetry_hz=cfg.telemetry_hz,
             law=cfg.law,
-            p_gain=cfg.p_gain,
+            p_gain=self.p_gain,
         )
         store = TuneStore(self.pset, cfg.tune_state) if cfg.persist else None
         self.live = live = LiveParams(

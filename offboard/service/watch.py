@@ -5,6 +5,7 @@ from HEARTBEAT — it never disarms — and the periodic status line."""
 from __future__ import annotations
 
 import logging
+import math
 
 from offboard.errors import EngageError
 from offboard.link.flavours import FlavourSpec
@@ -51,11 +52,12 @@ def _dropped(n: int | None) -> str:
 def log_status(loop: FlightLoop, session: AutopilotSession) -> None:
     st = loop.stats
     link = session.link
+    rms, peak = loop.oscillation.report()  # since the last status line, every axis
     rate = loop.clock.rate_hz
     log.info(
         "%s; %s; ATTITUDE %.1f Hz; %d samples (%d in control, %d standby, %d invalid, %d gaps, "
-        "%d early, %d late or doubled); step ≤ %.2f ms; frames refused: %d malformed, %d signing, %d sysid, "
-        "%d second address%s",
+        "%d early, %d late or doubled); step ≤ %.2f ms; error RMS/peak roll %.2f/%.2f°, pitch %.2f/%.2f°, "
+        "yaw %.2f/%.2f°; frames refused: %d malformed, %d signing, %d sysid, %d second address%s",
         "in control" if loop.in_control else "standby",
         session.mode,
         rate or 0.0,
@@ -67,6 +69,7 @@ def log_status(loop: FlightLoop, session: AutopilotSession) -> None:
         st.early,
         st.ignored,
         st.max_latency_s * 1000.0,
+        *(math.degrees(x) for pair in zip(rms, peak, strict=True) for x in pair),
         link.parse_errors,
         link.signing_refused,
         link.sysid_refused,

@@ -178,6 +178,22 @@ def test_envelope_trips_once_and_answers_with_level() -> None:
     assert sent[-1].type_mask == 7
 
 
+def test_a_yaw_limit_cycle_is_a_trip_with_its_axis_and_frequency() -> None:
+    """±10° of yaw at 0.8 Hz around the heading held (what PX4 SIH flew with the shipped design): handed back
+    within four seconds, naming yaw — the envelope (tilt, rate, error) never saw it."""
+    trips: list[str] = []
+    loop, _ = make_loop()
+    loop._on_trip = trips.append
+    loop.take_control()
+    for k in range(800):
+        yaw = 0.3 + math.radians(10.0) * math.sin(2 * math.pi * 0.8 * k * TS)
+        loop.on_attitude(attitude(1000 + 10 * k, yaw=yaw, rates=0.0))
+        if trips:
+            break
+    assert trips and trips[0].startswith("sustained oscillation on yaw"), trips
+    assert k * TS < 4.5 and "0.8" in trips[0]
+
+
 @settings(max_examples=200, deadline=None)
 @given(
     st.lists(
