@@ -26,6 +26,9 @@ def add_parser(sub: Subparsers) -> None:
     parser.add_argument("--ref-file", type=Path, help="reference steps: CSV t_s,roll_deg,pitch_deg,yaw_deg")
     parser.add_argument("--ref-sine", action="append", default=[], metavar="AXIS:AMP_DEG:FREQ_HZ",
                         help="add a sine to the reference (repeatable)")
+    parser.add_argument("--no-ndo", action="store_true",
+                        help="fly the law without the disturbance observer (d̂ = 0; NDO_ON = 0, which turns it back "
+                        "on live): the paper's comparison, one flag apart")
     live = parser.add_argument_group("live tuning and telemetry")
     live.add_argument("--telemetry-hz", type=nonnegative_float, default=10.0,
                       help="controller internals as NAMED_VALUE_FLOAT / DEBUG_FLOAT_ARRAY, Hz (0 = off; default 10)")

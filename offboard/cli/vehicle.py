@@ -143,6 +143,7 @@ def run_config(args: argparse.Namespace) -> tuple[Any, Any]:
         law=law,
         p_gain=p_gain,
         flavour_preset=args.params is None,
+        ndo=not getattr(args, "no_ndo", False),
         attitude_filter_s=args.attitude_filter_s,
     )
     return pset, config

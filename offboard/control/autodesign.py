@@ -12,8 +12,10 @@ poles the paper leaves to the designer (closed loop, model A(z), NDO) for what w
   – the loop's τ (or 1/ω_n) 30 % faster and 40 % slower than identified;
   – the identified gain K (the model assumes 1: ArduCopter's yaw answered 1.8×) and 1.
 * The NDO's pole is capped by the noise the fit left: the observer turns a rate residual σ_r (rad/s) into a
-  command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r whose predicted
-  command noise is at most 10 % of the command limit is taken (r = 2 otherwise).
+  command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r ∈ (5, 4, 3, 2, 1,
+  0.5) whose predicted command noise is at most σ_r itself is taken (the observer may at most double the noise
+  the command already carries; r = 0.5 otherwise). PX4 SIH showed why (2026-12-21): yaw's loop is 32 samples
+  slow, and with r = 5 the observer made its hover 4× noisier than without it (yaw RMS 0.11° against 0.03°).
 * and, on the identified loop itself (τ, K, the predicted delay), the return from an offset overshoots at most
   15 points more than the same design does on its ideal loop (no delay, K = 1; the matched design's own is
   ~24 %), NDO on and off: a stable loop can still ring, and this keeps the damping the design was stated with.
@@ -38,10 +40,10 @@ from offboard.control.model import AttitudeLoopModel, PlantModel, RateLoopModel,
 __all__ = ["LADDER_RAD_S", "NDO_RATIOS", "AxisLoop", "Choice", "candidate_spec", "choose_axis", "combine", "slower"]
 
 LADDER_RAD_S = (8.0, 6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 1.5, 1.2, 1.0, 0.8, 0.6, 0.5)
-NDO_RATIOS = (5.0, 4.0, 3.0, 2.0)
+NDO_RATIOS = (5.0, 4.0, 3.0, 2.0, 1.0, 0.5)
 TAU_SPREAD = (0.7, 1.0, 1.4)
 DELAY_MARGIN_FRACTION = 0.5
-NOISE_FRACTION = 0.1
+NOISE_RATIO = 1.0
 MAX_EXTRA_OVERSHOOT = 0.15
 Output = Literal["rates", "attitude"]
 
@@ -168,14 +170,14 @@ def design_bandwidth(design: ControllerDesign) -> float:
     return min(-math.log(abs(z)) / design.ts_s for z in design.closed_loop_poles)
 
 
-def choose_axis(loop: AxisLoop, base: DesignSpec, ts_s: float, command_limit: float,
+def choose_axis(loop: AxisLoop, base: DesignSpec, ts_s: float,
                 ladder: Sequence[float] = LADDER_RAD_S) -> Choice:
     """The fastest rung kept for ``loop`` at ``ts_s`` (module docstring); DesignError if none is."""
     predicted = round(loop.delay_s / ts_s)
     extra = max(2, math.ceil(DELAY_MARGIN_FRACTION * predicted))
     rejected: list[str] = []
     for omega in ladder:
-        ratios = [r for r in NDO_RATIOS if _noise(loop, r, omega, ts_s) <= NOISE_FRACTION * command_limit]
+        ratios = [r for r in NDO_RATIOS if _noise(loop, r, omega, ts_s) <= NOISE_RATIO * loop.residual]
         ratio = ratios[0] if ratios else NDO_RATIOS[-1]
         try:
             design = design_controller(candidate_spec(base, omega, ratio, ts_s))

@@ -224,6 +224,15 @@ class AttitudeController:
             return
         k = [sum(self._rho[a]) / self._b0[a] for a in range(3)]
         self._pre.preload((k[0] * ang[0], k[1] * ang[1], k[2] * ang[2]))
+        if self._nmax:
+            # The commands "already on their way" are the ones that hold this attitude at rest, u = (Ξ − f(Ξ, Ξ))/g:
+            # zero rates under rates output, but the angles themselves under attitude output — zeros there are a
+            # yaw setpoint of north, and the predictor flew the first sample 52° off on PX4 SIH (2026-12-21).
+            f = self._model.f(ang, ang, meas.omega_r_rad_s)
+            g = self._g
+            rest = ((ang[0] - f[0]) / g[0], (ang[1] - f[1]) / g[1], (ang[2] - f[2]) / g[2])
+            if all(math.isfinite(x) for x in rest):
+                self._history = deque([rest] * self._nmax)
 
     def retuned(
         self,

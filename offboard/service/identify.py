@@ -138,13 +138,12 @@ def choose_designs(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_h
     """Roll and pitch's design (for the slower of the two) and yaw's, chosen for the identified loops at the rate
     measured (:mod:`offboard.control.autodesign`); IdentificationError if either has no design with margin."""
     ts = 1.0 / rate_hz
-    limit = base.inner_loop.rate_limit_rad_s if output == "rates" else base.inner_loop.tilt_limit_rad
     tilt = slower(_loop(output, fits.get(0), base, 0), _loop(output, fits.get(1), base, 1))
     yaw = _loop(output, fits.get(2), base, 2)
     out: dict[str, Choice] = {}
     for name, loop in (("roll_pitch", tilt), ("yaw", yaw)):
         try:
-            out[name] = choose_axis(loop, base.design_spec, ts, limit)
+            out[name] = choose_axis(loop, base.design_spec, ts)
         except DesignError as exc:
             raise IdentificationError(f"{name.replace('_', ' and ')}: {exc}; nothing written") from None
     return out

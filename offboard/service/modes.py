@@ -90,7 +90,7 @@ def output_setup(
 
 def flight_controller(
     pset: ParamSet, output: str, ts_s: float, hover_thrust: float, *, law: Law = "paper",
-    p_gain: Vec3 = (0.0, 0.0, 0.0),
+    p_gain: Vec3 = (0.0, 0.0, 0.0), ndo: bool = True,
 ) -> tuple[OutputSetup, AttitudeController]:
     """The setup and the controller ``pset`` flies in ``output`` mode at ``ts_s`` (DesignError if it cannot);
     ``law``/``p_gain``: a baseline instead of the paper's law (:mod:`offboard.control.baseline`)."""
@@ -110,6 +110,7 @@ def flight_controller(
             attitude_filter_s=pset.attitude_filter_s,
             law=law,
             p_gain=p_gain,
+            disturbance="ndo" if ndo else "none",
         )
     except (DesignError, ParameterError) as exc:
         raise DesignError(f"the design cannot fly at {1.0 / ts_s:.1f} Hz: {exc}") from None

@@ -50,7 +50,8 @@ async def measure_rate_and_carry_design(loop: FlightLoop, pset: ParamSet, config
         )
     if abs(rate * loop.controller.ts_s - 1.0) > RATE_TOLERANCE:
         setup, ctl = flight_controller(pset, config.output, 1.0 / rate, loop.vertical.hover_thrust,
-                                       law=config.law, p_gain=loop.controller.p_gain)
+                                       law=config.law, p_gain=loop.controller.p_gain,
+                                       ndo=loop.controller.disturbance == "ndo")
         loop.replace_controller(setup, ctl)
     if not loop.vertical.has_position((loop.clock.last_ms or 0) / 1000.0):  # the watch says when one arrives
         print("no LOCAL_POSITION_NED yet: hover thrust, tilt-compensated, until one arrives", flush=True)

@@ -46,6 +46,7 @@ class RunConfig:
     security: LinkSecurity = field(default_factory=LinkSecurity)  # signing key, sysid allowlist
     law: Law = "paper"  # the paper's controller, or a baseline flown the same way (offboard.control.baseline)
     p_gain: Vec3 | None = None  # the P law's gain per axis, 1/s (None: the rule, on the loop of the set flown)
+    ndo: bool = True  # False: the law with d̂ = 0 from the start (NDO_ON = 0), "ours without the observer"
     flavour_preset: bool = False  # no --params: fly the autopilot's own preset once it is known
     attitude_filter_s: float | None = None  # --attitude-filter-s, over the set's (kept for a preset chosen later)
 

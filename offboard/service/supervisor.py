@@ -233,7 +233,7 @@ class Supervisor:
         cfg = self.config
         if cfg.law == "p":
             log.info("law p: K_p = %.2f, %.2f, %.2f 1/s (roll, pitch, yaw)", *self.p_gain)
-        return flight_controller(self.pset, cfg.output, ts_s, hover, law=cfg.law, p_gain=self.p_gain)
+        return flight_controller(self.pset, cfg.output, ts_s, hover, law=cfg.law, p_gain=self.p_gain, ndo=cfg.ndo)
 
     def _build_loop(self, ts_s: float, vertical: VerticalLoop) -> FlightLoop:
         setup, ctl = self._build_setup(ts_s, vertical.hover_thrust)
@@ -274,6 +274,7 @@ class Supervisor:
             telemetry_hz=cfg.telemetry_hz,
             law=cfg.law,
             p_gain=self.p_gain,
+            initial=None if cfg.ndo else {"NDO_ON": 0.0},
         )
         store = TuneStore(self.pset, cfg.tune_state) if cfg.persist else None
         self.live = live = LiveParams(

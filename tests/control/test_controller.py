@@ -118,3 +118,22 @@ def test_eq1_round_trip(euler: tuple[float, float, float], rates: tuple[float, f
     body = body_rates_from_euler_rates(euler, rates)
     back = euler_rates_from_body_rates(euler, body)
     assert back == pytest.approx(rates, abs=1e-6)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.floats(-3.1, 3.1), st.integers(1, 20), st.sampled_from(["rates", "attitude"]))
+def test_engaging_with_a_predictor_commands_the_attitude_held(heading: float, delay: int, output: str) -> None:
+    """The commands the predictor believes on their way at engage are the ones that hold the vehicle where it is:
+    zero rates, or under attitude output the angles themselves — not zeros, which there mean "yaw to north"
+    (PX4 SIH, 2026-12-21: the first attitude setpoint 52° off the heading, and a hand-back)."""
+    from offboard.service.modes import output_setup
+
+    p = load_param_set(output)
+    setup = output_setup(output, p.inner_loop, p.ts_s)
+    ctl = AttitudeController(p.design_at(), setup.model, u_limit=setup.u_limit, delay_samples=delay)
+    m = AttitudeMeasurement((0.02, -0.01, heading), (0.0, 0.0, 0.0))
+    ctl.engage(m)
+    held = (0.02, -0.01, heading) if output == "attitude" else (0.0, 0.0, 0.0)
+    for _ in range(5):
+        u = ctl.step(m, (0.02, -0.01, heading)).u
+        assert u == pytest.approx(held, abs=1e-6)

@@ -1,0 +1,316 @@
+"""Disturbance rejection on a real SITL: ours with the NDO, ours without it, the P loop and the autopilot's own
+attitude controller, each flown by `offboard run` (`--law`, `--no-ndo`), in still air and under torque
+disturbances the SITL injects. Needs a running SITL (PX4 SIH or ArduCopter; see ../shared/sitl/ for scripts);
+prints a table, writes it as JSON and a PNG. Not a test.
+
+    python3 benchmarks/bench_disturbance.py --autopilot px4 [--connect udpin:127.0.0.1:14540]
+        [--gcs udpin:127.0.0.1:14550] [--params FILE] [--hold-s 20] [--out bench-out/disturbance-px4]
+
+Disturbances (found in each SITL's source; shared/design/notes.md §2 and docs/disturbance.md say why each is a
+torque):
+* PX4 SIH — ``motor``: ``CA_ROTOR0_CT`` ×1.25 (the allocation believes rotor 0 is stronger than it is, so it
+  gets 80 % of the thrust it needs: a steady roll/pitch torque), ``com``: every ``CA_ROTORn_PX`` shifted by
+  +0.05 m (the allocation's geometry off by a 5 cm centre of mass: a steady pitch torque in hover), ``yaw``:
+  ``CA_ROTOR0_KM`` ×2 (rotor 0's drag torque misjudged: a steady yaw torque).
+* ArduCopter SITL — ``motor``: ``SIM_ENGINE_MUL`` 0.85 on ``SIM_ENGINE_FAIL`` motor 1 (a weak motor),
+  ``twist``: ``SIM_TWIST_X``/``_Y``/``_Z`` body angular accelerations for ``SIM_TWIST_TIME`` (a torque
+  disturbance straight onto the rigid body, like the paper's).
+
+Each run: `offboard run --engage` (with ``--arm --takeoff 5`` the first time), 8 s to settle, the disturbance
+set by a ground station on the SITL's GCS link, ``--hold-s`` of ATTITUDE as that ground station sees it, the
+disturbance cleared, SIGINT (hand-back to the hold mode), 4 s for the autopilot to recover. Metrics per axis
+over the hold: RMS and peak of the attitude error (roll, pitch against level; yaw against the heading held at
+engage) and the tilt (√(φ² + θ²)).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import re
+import signal
+import struct
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymavlink import mavutil
+
+M = mavutil.mavlink
+LAWS = {
+    "ours": [],
+    "ours-no-ndo": ["--no-ndo"],
+    "p": ["--law", "p"],
+    "autopilot": ["--law", "autopilot"],
+}
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    name: str
+    params: dict[str, float]  # set in this order (ArduPilot's engine failure needs its multiplier first)
+    clear: dict[str, float]  # set after the hold, in this order
+
+
+class Gcs:
+    """A ground station on the SITL's GCS link (heartbeat 1 Hz, ATTITUDE 50 Hz)."""
+
+    def __init__(self, url: str, autopilot: str) -> None:
+        self.autopilot = autopilot
+        self.m = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="ardupilotmega")
+        self._stop = threading.Event()
+        threading.Thread(target=self._beat, daemon=True).start()
+        hb = self.m.wait_heartbeat(timeout=30)
+        if hb is None:
+            raise SystemExit(f"no HEARTBEAT on {url}")
+        self.sysid = hb.get_srcSystem()
+        self.m.mav.command_long_send(self.sysid, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 30, 20000, 0, 0, 0, 0, 0)
+
+    def _beat(self) -> None:
+        while not self._stop.is_set():
+            self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+            time.sleep(1.0)
+
+    def close(self) -> None:
+        self._stop.set()
+        self.m.close()
+
+    def param(self, name: str, value: float | None = None, is_int: bool = False) -> float:
+        """Set (or with ``value`` None read) an autopilot parameter; its value as confirmed."""
+        for _ in range(10):
+            if value is None:
+                self.m.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
+            else:
+                ptype, wire = M.MAV_PARAM_TYPE_REAL32, float(value)
+                if is_int and self.autopilot == "px4":  # PX4: integers byte-wise
+                    ptype, wire = M.MAV_PARAM_TYPE_INT32, struct.unpack("<f", struct.pack("<i", int(value)))[0]
+                elif is_int:
+                    ptype = M.MAV_PARAM_TYPE_INT32
+                self.m.mav.param_set_send(self.sysid, 1, name.encode(), wire, ptype)
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline:
+                p = self.m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
+                if p is not None and p.param_id == name:
+                    if p.param_type == M.MAV_PARAM_TYPE_INT32 and self.autopilot == "px4":
+                        return float(struct.unpack("<i", struct.pack("<f", p.param_value))[0])
+                    return float(p.param_value)
+        raise SystemExit(f"no PARAM_VALUE for {name}")
+
+    def drain(self) -> None:
+        while self.m.recv_match(blocking=False) is not None:
+            pass
+
+    def attitude(self, seconds: float) -> np.ndarray:
+        """(t, roll, pitch, yaw) rad, ``seconds`` of the autopilot's ATTITUDE."""
+        rows = []
+        deadline = time.monotonic() + seconds
+        while (left := deadline - time.monotonic()) > 0:
+            a = self.m.recv_match(type="ATTITUDE", blocking=True, timeout=left)
+            if a is not None and a.get_srcComponent() == 1:
+                rows.append((a.time_boot_ms / 1000.0, a.roll, a.pitch, a.yaw))
+        return np.array(rows)
+
+
+def disturbances(g: Gcs) -> list[Disturbance]:
+    """Still air and the SITL's torque disturbances, from its current (default) values."""
+    still = Disturbance("still", {}, {})
+    if g.autopilot == "px4":
+        ct = g.param("CA_ROTOR0_CT")
+        km = g.param("CA_ROTOR0_KM")
+        px = {f"CA_ROTOR{i}_PX": g.param(f"CA_ROTOR{i}_PX") for i in range(4)}
+        return [
+            still,
+            Disturbance("motor", {"CA_ROTOR0_CT": 1.25 * ct}, {"CA_ROTOR0_CT": ct}),
+            Disturbance("com", {k: v + 0.05 for k, v in px.items()}, px),
+            Disturbance("yaw", {"CA_ROTOR0_KM": 2.0 * km}, {"CA_ROTOR0_KM": km}),
+        ]
+    return [
+        still,
+        Disturbance("motor", {"SIM_ENGINE_MUL": 0.85, "SIM_ENGINE_FAIL": 1}, {"SIM_ENGINE_FAIL": 0,
+                                                                              "SIM_ENGINE_MUL": 1.0}),
+        Disturbance("twist", {"SIM_TWIST_X": 3.0, "SIM_TWIST_Y": 3.0, "SIM_TWIST_Z": 1.0,
+                              "SIM_TWIST_TIME": 600000},
+                    {"SIM_TWIST_X": 0.0, "SIM_TWIST_Y": 0.0, "SIM_TWIST_Z": 0.0}),
+    ]
+
+
+INT_PARAMS = {"SIM_ENGINE_FAIL", "SIM_TWIST_TIME"}
+
+
+class Service:
+    def __init__(self, args: list[str], log: Path) -> None:
+        self.log = log
+        self.f = log.open("w")
+        self.proc = subprocess.Popen([sys.executable, "-m", "offboard.cli", "run", *args], stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
+        self.lines: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.lines.append(line)
+            self.f.write(line)
+            self.f.flush()
+
+    def wait_for(self, pattern: str, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if any(re.search(pattern, ln) for ln in self.lines):
+                return True
+            if self.proc.poll() is not None:
+                return False
+            time.sleep(0.1)
+        return False
+
+    def stop(self) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        time.sleep(0.3)
+        self.f.close()
+        return self.proc.returncode
+
+    @property
+    def tripped(self) -> str | None:
+        for ln in self.lines:
+            if "handing back:" in ln and "stop requested" not in ln:
+                return ln.split("handing back:", 1)[1].strip()
+        return None
+
+
+def metrics(att: np.ndarray, heading: float) -> dict[str, float]:
+    roll, pitch = np.degrees(att[:, 1]), np.degrees(att[:, 2])
+    yaw = np.degrees(np.unwrap(att[:, 3]) - heading)
+    yaw = (yaw + 180.0) % 360.0 - 180.0
+    tilt = np.hypot(roll, pitch)
+    out: dict[str, float] = {}
+    for name, v in (("roll", roll), ("pitch", pitch), ("yaw", yaw), ("tilt", tilt)):
+        out[f"{name}_rms"] = float(np.sqrt(np.mean(v**2)))
+        out[f"{name}_peak"] = float(np.max(np.abs(v)))
+    return out
+
+
+def fly(g: Gcs, args: argparse.Namespace, law: str, dist: Disturbance, first: bool, out: Path) -> dict[str, Any]:
+    tag = f"{dist.name}-{law}"
+    cmd = ["--connect", args.connect, "--engage", "--configure", "--tlog", str(out / f"{tag}.tlog"),
+           "--status-interval", "2", *LAWS[law]]
+    if first:
+        cmd += ["--arm", "--takeoff", "5"]
+    if args.params and law in ("ours", "ours-no-ndo", "p"):
+        cmd += ["--params", args.params]
+    s = Service(cmd, out / f"{tag}.log")
+    row: dict[str, Any] = {"condition": dist.name, "law": law}
+    try:
+        if not s.wait_for(r"in control", 150):
+            row["error"] = "never in control: " + "".join(s.lines[-5:])
+            return row
+        time.sleep(8.0)
+        g.drain()
+        heading_rows = g.attitude(0.5)
+        heading = float(np.unwrap(heading_rows[:, 3]).mean()) if len(heading_rows) else 0.0
+        for k, v in dist.params.items():
+            g.param(k, v, is_int=k in INT_PARAMS)
+        g.drain()
+        att = g.attitude(args.hold_s)
+        for k, v in dist.clear.items():
+            g.param(k, v, is_int=k in INT_PARAMS)
+        row |= metrics(att, heading) if len(att) else {"error": "no ATTITUDE"}
+        row["samples"] = len(att)
+        row["tripped"] = s.tripped
+    finally:
+        s.stop()
+        time.sleep(4.0)
+    return row
+
+
+def table(rows: list[dict[str, Any]]) -> str:
+    head = f"{'condition':<10}{'law':<13}" + "".join(f"{a + ' rms/pk':>17}" for a in ("roll", "pitch", "yaw", "tilt"))
+    lines = [head]
+    for r in rows:
+        if "error" in r:
+            lines.append(f"{r['condition']:<10}{r['law']:<13}{r['error'][:60]}")
+            continue
+        cells = "".join(f"{r[a + '_rms']:>9.2f}/{r[a + '_peak']:<7.2f}" for a in ("roll", "pitch", "yaw", "tilt"))
+        trip = f"  TRIPPED: {r['tripped']}" if r["tripped"] else ""
+        lines.append(f"{r['condition']:<10}{r['law']:<13}{cells}{trip}")
+    return "\n".join(lines)
+
+
+def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conds = list(dict.fromkeys(r["condition"] for r in rows))
+    laws = list(dict.fromkeys(r["law"] for r in rows))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for ax, what in zip(axes, ("tilt", "yaw"), strict=True):
+        w = 0.8 / len(laws)
+        for i, law in enumerate(laws):
+            vals = [next((r.get(f"{what}_rms", np.nan) for r in rows if r["condition"] == c and r["law"] == law),
+                         np.nan) for c in conds]
+            ax.bar(np.arange(len(conds)) + i * w, vals, w, label=law)
+        ax.set_xticks(np.arange(len(conds)) + 0.4 - w / 2, conds)
+        ax.set_ylabel(f"{what} error RMS, deg")
+        ax.set_yscale("log")
+        ax.grid(True, axis="y", alpha=0.3)
+    axes[0].legend()
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--autopilot", choices=["px4", "ardupilot"], required=True)
+    ap.add_argument("--connect", default="udpin:127.0.0.1:14540")
+    ap.add_argument("--gcs", default="udpin:127.0.0.1:14550")
+    ap.add_argument("--params", help="parameter file for ours and the P loop (default: the autopilot's preset)")
+    ap.add_argument("--hold-s", type=float, default=20.0)
+    ap.add_argument("--laws", default=",".join(LAWS))
+    ap.add_argument("--conditions", help="comma-separated subset (default: all the SITL offers)")
+    ap.add_argument("--out", type=Path, default=Path("bench-out/disturbance"))
+    args = ap.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    g = Gcs(args.gcs, args.autopilot)
+    rows: list[dict[str, Any]] = []
+    try:
+        dists = disturbances(g)
+        if args.conditions:
+            keep = args.conditions.split(",")
+            dists = [d for d in dists if d.name in keep]
+        first = True
+        for dist in dists:
+            for law in args.laws.split(","):
+                print(f"flying {dist.name} / {law} ...", flush=True)
+                row = fly(g, args, law, dist, first, args.out)
+                first = first and "error" in row
+                rows.append(row)
+                print(table([row]).splitlines()[-1], flush=True)
+    finally:
+        g.close()
+    meta = {"autopilot": args.autopilot, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "machine": f"{platform.machine()}, {platform.processor() or '?'}, Python {platform.python_version()}",
+            "hold_s": args.hold_s, "params": args.params or "the autopilot's preset"}
+    (args.out / "results.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+    print(table(rows))
+    figure(rows, args.out / "disturbance.png", f"{args.autopilot} SITL: error RMS per condition and law "
+           f"({meta['date']})")
+    print(f"-> {args.out / 'results.json'}, {args.out / 'disturbance.png'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
