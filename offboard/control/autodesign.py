@@ -10,7 +10,7 @@ poles the paper leaves to the designer (closed loop, model A(z), NDO) for what w
   the NDO **and without it**, on the identified loop with
   – the delay the predictor assumes, and that delay plus a margin of max(2 samples, 50 % of it);
   – the loop's τ (or 1/ω_n) 30 % faster and 40 % slower than identified;
-  – the identified gain K (the model assumes 1: ArduCopter's yaw answered 1.8×) and 1.
+  – the identified gain K (rates: the model carries it; ArduCopter's yaw answered 1.5–1.8×) and K = 1.
 * The NDO's pole is capped by the noise the fit left: the observer turns a rate residual σ_r (rad/s) into a
   command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r ∈ (5, 4, 3, 2, 1,
   0.5) whose predicted command noise is at most σ_r itself is taken (the observer may at most double the noise
@@ -66,9 +66,11 @@ class AxisLoop:
         """τ (rates) or 1/ω_n (attitude): what the spread of :data:`TAU_SPREAD` scales."""
         return self.tau_s if self.output == "rates" else 1.0 / self.omega_n_rad_s
 
-    def model(self, ts_s: float, scale: float = 1.0) -> PlantModel:
+    def model(self, ts_s: float, scale: float = 1.0, gain: float | None = None) -> PlantModel:
+        """The loop at ``ts_s`` (time constant × ``scale``); rates: with ``gain`` (default the identified K),
+        which the controller's model carries too; attitude: no gain (AttitudeLoopModel says why)."""
         if self.output == "rates":
-            return RateLoopModel(self.tau_s * scale, ts_s)
+            return RateLoopModel(self.tau_s * scale, ts_s, self.gain if gain is None else gain)
         return AttitudeLoopModel(self.omega_n_rad_s / scale, self.zeta, ts_s)
 
 
@@ -139,23 +141,30 @@ def _noise(loop: AxisLoop, ratio: float, omega: float, ts_s: float) -> float:
     return loop.residual * (loop.time_constant_s / ts_s) * math.sqrt(gain / (2.0 - gain))
 
 
+def _plant(loop: AxisLoop, ts_s: float, scale: float, gain: float) -> PlantModel:
+    """The loop the commands drive in a check: time constant × ``scale``, answering ``gain`` × the command."""
+    if loop.output == "rates":
+        return loop.model(ts_s, scale, gain)
+    return _Gained(loop.model(ts_s, scale), gain)
+
+
 def _kept(design: ControllerDesign, loop: AxisLoop, ts_s: float, predicted: int, extra: int) -> str | None:
     """None if the candidate returns to rest in every checked case, else the first case that did not."""
-    model = loop.model(ts_s)
-    gains = (1.0,) if abs(loop.gain - 1.0) < 1e-3 else (1.0, loop.gain)
+    model = loop.model(ts_s)  # what the controller believes: the identified loop (rates: its gain too)
+    gains = (1.0,) if abs(loop.gain - 1.0) < 1e-3 else (loop.gain, 1.0)  # the fit's K, or none at all
     src: Source
     samples = max(3000, round(25.0 / (design_bandwidth(design) * ts_s)))
     own = axis_overshoot(design, model, 0, source="none", samples=samples)[0]  # the design's own, ideal case
     for src in ("none", "ndo"):
         over = axis_overshoot(design, model, predicted, source=src, predicted_samples=predicted, samples=samples,
-                              plant=_Gained(model, loop.gain))[0]
+                              plant=_plant(loop, ts_s, 1.0, loop.gain))[0]
         if over > own + MAX_EXTRA_OVERSHOOT:
             what = "NDO on" if src == "ndo" else "NDO off"
             return (f"overshoots {over * 100:.0f} % with {what} on the identified loop (its own, ideal: "
                     f"{own * 100:.0f} %; at most {MAX_EXTRA_OVERSHOOT * 100:.0f} points more)")
         for scale in TAU_SPREAD:
             for k in gains:
-                plant: PlantModel = _Gained(loop.model(ts_s, scale), k)
+                plant = _plant(loop, ts_s, scale, k)
                 for n in (predicted, predicted + extra):
                     ok = axis_decays_with_delay(design, model, n, source=src, predicted_samples=predicted,
                                                 samples=samples, plant=plant)[0]

@@ -44,6 +44,11 @@ def _per_axis(value: float | Sequence[float]) -> tuple[float, ...]:
     return (value, value, value) if isinstance(value, int | float) else tuple(value)
 
 
+def _check_gain(ks: tuple[float, ...], given: object) -> None:
+    if len(ks) != 3 or not all(0.2 <= k <= 5.0 for k in ks):
+        raise ParameterError(f"inner-loop gain must be in [0.2, 5] (one or three values), got {given!r}")
+
+
 def _check_ts(ts_s: float) -> None:
     if not ts_s > 0:
         raise ParameterError(f"sampling time must be > 0 s, got {ts_s!r}")
@@ -136,17 +141,20 @@ class RateLoopModel(_LinearLoopModel):
 
     __slots__ = ()
 
-    def __init__(self, tau_s: float | Sequence[float], ts_s: float) -> None:
+    def __init__(self, tau_s: float | Sequence[float], ts_s: float, gain: float | Sequence[float] = 1.0) -> None:
+        """``gain`` K per axis: the loop answers K·u (identified: ArduCopter's yaw 1.5–1.8, PX4's 0.8–1.1)."""
         taus = _per_axis(tau_s)
+        ks = _per_axis(gain)
         _check_ts(ts_s)
         if len(taus) != 3 or not all(t > 0 and t < float("inf") for t in taus):
             raise ParameterError(f"rate-loop time constant must be > 0 s (one or three values), got {tau_s!r}")
+        _check_gain(ks, gain)
         a = (ts_s / taus[0], ts_s / taus[1], ts_s / taus[2])
         super().__init__(
             ts_s,
             (2.0 - a[0], 2.0 - a[1], 2.0 - a[2]),
             (a[0] - 1.0, a[1] - 1.0, a[2] - 1.0),
-            (ts_s * a[0], ts_s * a[1], ts_s * a[2]),  # T²/τ
+            (ts_s * a[0] * ks[0], ts_s * a[1] * ks[1], ts_s * a[2] * ks[2]),  # K T²/τ
         )
 
 
@@ -164,7 +172,10 @@ class AttitudeLoopModel(_LinearLoopModel):
     __slots__ = ()
 
     def __init__(self, omega_n_rad_s: float | Sequence[float], zeta: float | Sequence[float], ts_s: float) -> None:
-        """One ω_n, ζ for all axes or one per axis (roll, pitch, yaw: PX4 tunes yaw apart)."""
+        """One ω_n, ζ for all axes or one per axis (roll, pitch, yaw: PX4 tunes yaw apart). No gain: a real
+        attitude loop holds the angle it is given (its rate loop integrates), so an identified K ≠ 1 stands for
+        dynamics a second order misses, and a K in the model would offset every absolute angle (yaw 94° flown
+        as 107° for PX4's K 0.875) — the NDO lumps the difference instead."""
         _check_ts(ts_s)
         wn, zt = _per_axis(omega_n_rad_s), _per_axis(zeta)
         if len(wn) != 3 or len(zt) != 3 or not all(

@@ -119,6 +119,7 @@ class InnerLoopConfig:
     tilt_limit_rad: float = _TILT_LIMIT
     delay_s: float = 0.0  # from our command to the loop below acting on it: the predictor's delay
     yaw_delay_s: float | None = None  # yaw's, where it differs (PX4: 100+ ms against 36 ms for roll)
+    rate_gain: Vec3 = (1.0, 1.0, 1.0)  # rates output: the rate loop answers K·u (identified; ArduCopter yaw 1.5)
 
     @property
     def delays_s(self) -> Vec3:
@@ -163,6 +164,9 @@ class InnerLoopConfig:
         tilt_deg = _positive(t, "tilt_limit_deg", data.pop("tilt_limit_deg", math.degrees(_TILT_LIMIT)))
         if tilt_deg >= 80.0:
             raise ParameterError(f"{t}.tilt_limit_deg must be < 80, got {tilt_deg!r}")
+        rate_gain = _per_axis(t, "rate_gain", data.pop("rate_gain", 1.0))
+        if not all(0.2 <= k <= 5.0 for k in rate_gain):
+            raise ParameterError(f"{t}.rate_gain must be in [0.2, 5], got {list(rate_gain)!r}")
         delay = data.pop("delay_s", 0.0)
         yaw_delay = data.pop("yaw_delay_s", None)
         for key, d in (("delay_s", delay), ("yaw_delay_s", 0.0 if yaw_delay is None else yaw_delay)):
@@ -179,6 +183,7 @@ class InnerLoopConfig:
             tilt_limit_rad=math.radians(tilt_deg),
             delay_s=float(delay),
             yaw_delay_s=None if yaw_delay is None else float(yaw_delay),
+            rate_gain=rate_gain,
         )
 
 

@@ -163,6 +163,10 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
         for axis, f in fits.items():
             tau[axis] = round(f.tau_s, 5)
         inner["tau_s"] = tau
+        gain = list(base.inner_loop.rate_gain)
+        for axis, f in fits.items():
+            gain[axis] = round(min(5.0, max(0.2, f.gain)), 4)
+        inner["rate_gain"] = gain  # the model carries K: the law cancels what the loop really answers
     else:
         inner.pop("att_gain", None)
         wn, zeta = list(base.inner_loop.omega_n_rad_s), list(base.inner_loop.zeta)

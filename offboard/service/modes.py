@@ -64,7 +64,7 @@ def output_setup(
         lim = inner.rate_limit_rad_s
         return OutputSetup(
             name,
-            RateLoopModel(inner.tau_s, ts_s),
+            RateLoopModel(inner.tau_s, ts_s, inner.rate_gain),
             RatesOutput(lim, hover_thrust=hover_thrust),
             u_limit or (lim, lim, lim),
         )

@@ -278,6 +278,7 @@ class Tuner:
                 tilt_limit_rad=math.radians(v["TILT_LIM_DEG"]),
                 delay_s=v["DELAY_S"],
                 yaw_delay_s=v["DELAY_S_Y"],
+                rate_gain=self.pset.inner_loop.rate_gain,  # from the file (identified), not tuned live
             )
             setup = output_setup(
                 output, inner, ts, vehicle=self.pset.controller_vehicle, u_scale=v["U_LIM"],
