@@ -20,16 +20,21 @@ DATA = Path(__file__).resolve().parents[1] / "data" / "sitl"
 OURS = 191  # the service's component id
 
 
-def frames(name: str) -> Iterator[Any]:
-    """Every message of a recording, in order, each with ``_timestamp`` (s, Unix) as recorded."""
+def tlog_path(name: str) -> Path:
+    """The decompressed recording (pymavlink reads files: the copy is cached beside the data)."""
     raw = lzma.decompress((DATA / f"{name}.tlog.xz").read_bytes())
-    path = DATA.parent / ".cache" / f"{name}.tlog"  # pymavlink reads files: the decompressed copy is cached
+    path = DATA.parent / ".cache" / f"{name}.tlog"
     path.parent.mkdir(exist_ok=True)
     if not path.exists() or path.stat().st_size != len(raw):
         part = path.with_suffix(f".{os.getpid()}.part")  # two test workers may decompress it at once
         part.write_bytes(raw)
         os.replace(part, path)
-    m = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
+    return path
+
+
+def frames(name: str) -> Iterator[Any]:
+    """Every message of a recording, in order, each with ``_timestamp`` (s, Unix) as recorded."""
+    m = mavutil.mavlink_connection(str(tlog_path(name)), dialect="ardupilotmega")
     try:
         while (msg := m.recv_match()) is not None:
             if msg.get_type() != "BAD_DATA":
