@@ -99,3 +99,33 @@ def test_the_estimate_carries_over_and_the_delay_line_is_kept() -> None:
         spec = DesignSpec.from_poles(ts_s=0.004, model_poles_rad_s=[-8, -8], closed_loop_poles_rad_s=[-2, -2],
                                      ndo_pole_rad_s=-20.0)
         ctl.retuned(design_controller(spec), RateLoopModel(0.05, 0.004))
+
+
+@settings(max_examples=30, deadline=None)
+@given(steps=st.integers(50, 300), back=st.integers(1, 100))
+def test_switching_the_observer_off_and_on_in_flight_is_bumpless(steps: int, back: int) -> None:
+    """NDO_ON 1 → 0 → 1 against a steady 0.5 rad/s² push: at each switch the next command continues from the
+    last (the integrator takes over the estimate's share, then hands it back), and the attitude stays within
+    0.5° of the same flight without the switches."""
+    flights = []
+    for switch in (False, True):
+        plant = RateLoop(0.05)
+        ctl = controller(-8.0, -4.0, -20.0, 0.05)
+        ctl.engage(plant.meas())
+        for _ in range(steps):
+            plant.advance(ctl.step(plant.meas()).u)
+        for source, n in (("none", back), ("ndo", 50)):
+            if switch:
+                u_last = ctl._last_u
+                assert u_last is not None
+                ctl = ctl.retuned(disturbance=source)  # type: ignore[arg-type]
+                u = ctl.step(plant.meas()).u
+                for a in range(3):
+                    assert u[a] == pytest.approx(u_last[a], abs=1e-9)
+                plant.advance(u)
+            else:
+                plant.advance(ctl.step(plant.meas()).u)
+            for _ in range(n):
+                plant.advance(ctl.step(plant.meas()).u)
+        flights.append(list(plant.ang))
+    assert max(abs(x - y) for x, y in zip(*flights, strict=True)) < math.radians(0.5)
