@@ -153,3 +153,27 @@ def test_a_100_ms_latency_is_identified_and_flown_with_the_predictor_and_not_wit
     roll, handed_back = results["predictor"]
     assert not handed_back and roll and max(abs(r - 5.0) for r in roll) < 1.0, roll
     assert results["blind"][1] or max(abs(r - 5.0) for r in results["blind"][0]) > 3.0, results["blind"]
+
+
+@pytest.mark.long
+def test_identify_json_prints_the_fits_and_the_choice_alone_on_stdout(
+    vehicle: Callable[..., Vehicle], tmp_path: Path
+) -> None:
+    """`--json`: stdout is one JSON document (the fits, the design chosen per axis group and why); everything
+    the service says goes to stderr; the file is written as without it."""
+    import json
+    import subprocess
+    import sys
+
+    v = vehicle("--flavour", "px4")
+    out = tmp_path / "j.toml"
+    res = subprocess.run([sys.executable, "-m", "offboard.cli", "identify", "--connect", v.url, "--engage", "--arm",
+                          "--takeoff", "2", "--configure", "--out", str(out), "--axes", "roll", "--amplitude", "5",
+                          "--json"], capture_output=True, text=True, timeout=120, check=False)
+    assert res.returncode == 0, res.stderr
+    data = json.loads(res.stdout)  # alone on stdout: nothing else parses with it
+    assert data["file"] == str(out) and data["identification"]["roll"]["tau_s"] > 0
+    choice = data["identification"]["design"]["roll_pitch"]
+    assert choice["closed_loop_poles_rad_s"] == data["design"]["closed_loop_poles_rad_s"]
+    assert "handed back" in res.stderr and "identifying roll" in res.stderr
+    assert tomllib.loads(out.read_text())["design"] == data["design"]
