@@ -107,7 +107,7 @@ class AttitudeController:
         u_limit: Vec3 = _INF3,
         d_hat_bound_rad_s2: Vec3 = _INF3,
         disturbance: DisturbanceSource = "ndo",
-        delay_samples: int | Delays = 0,
+        delay_samples: int | tuple[object, ...] = 0,  # as wide as delays_of checks (the compiled build)
         attitude_filter_s: float = 0.0,
         law: Law = "paper",
         p_gain: Vec3 = (0.0, 0.0, 0.0),
@@ -242,7 +242,7 @@ class AttitudeController:
         u_limit: Vec3 | None = None,
         d_hat_bound_rad_s2: Vec3 | None = None,
         disturbance: DisturbanceSource | None = None,
-        delay_samples: int | Delays | None = None,
+        delay_samples: int | tuple[object, ...] | None = None,
         attitude_filter_s: float | None = None,
     ) -> AttitudeController:
         """A controller with some of this one's design changed, taking over its state bumplessly.
@@ -438,9 +438,11 @@ class AttitudeController:
         return ControlOutput(zero, zero, zero, self._ndo.estimate, self._hold_zero, error, False)
 
 
-def delays_of(value: int | Delays) -> Delays:
+def delays_of(value: int | tuple[object, ...]) -> Delays:
+    """One delay for all axes or (roll, pitch, yaw), whole samples 0..100; ParameterError otherwise."""
     vals = (value, value, value) if isinstance(value, int) and not isinstance(value, bool) else value
-    if (not isinstance(vals, tuple) or len(vals) != 3
-            or any(isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= 100 for n in vals)):
+    ints = [n for n in vals if isinstance(n, int) and not isinstance(n, bool) and 0 <= n <= 100] \
+        if isinstance(vals, tuple) and len(vals) == 3 else []
+    if len(ints) != 3:
         raise ParameterError(f"delay must be 0..100 whole samples (one, or roll, pitch, yaw), got {value!r}")
-    return (vals[0], vals[1], vals[2])
+    return (ints[0], ints[1], ints[2])

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import replace
-from pathlib import Path
 
 import pytest
 from hypothesis import given, settings
@@ -16,7 +15,7 @@ from offboard.control.controller import AttitudeController, AttitudeMeasurement
 from offboard.control.design import AxisDesigns, design_controller
 from offboard.control.errors import ControlError, ParameterError
 from offboard.control.margins import axis_decays_with_delay, axis_delay_margins
-from offboard.control.params import load_param_set, parse_param_set
+from offboard.control.params import load_param_set, parse_param_set, resolve_param_path
 from offboard.service.modes import output_setup
 from offboard.service.tuning import offline_tuner
 
@@ -100,7 +99,7 @@ def test_a_delay_must_be_whole_samples_per_axis() -> None:
             AttitudeController(tilt, model, delay_samples=bad)  # type: ignore[arg-type]
 
 
-RATES_FILE = Path(__file__).resolve().parents[2] / "params" / "rates.toml"
+RATES_FILE = resolve_param_path("rates")  # the installed preset (the compiled build's tests run without a checkout)
 
 
 def _raw(**design_yaw: object) -> dict:  # type: ignore[type-arg]
