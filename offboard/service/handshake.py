@@ -4,8 +4,10 @@ sends nothing until asked). Also the parameter read and the command-result name 
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
+from typing import Any
 
 from offboard.control.params import ParamSet
 from offboard.errors import ConfigurationError, LinkError, LinkTimeoutError
@@ -79,6 +81,30 @@ async def _hover_thrust(s: AutopilotSession, spec: FlavourSpec) -> float:
         return 0.5
     log.info("hover thrust %s = %.3f (the vertical loop's integrator corrects it)", name, hover)
     return hover
+
+
+BRIDGE_UID_PREFIX = 0x53494D  # "SIM": the bundled sim-bridge's AUTOPILOT_VERSION.uid (sim_bridge/telemetry.py)
+
+
+async def is_bundled_bridge(s: AutopilotSession, timeout_s: float = 1.0) -> bool:
+    """True if the autopilot's AUTOPILOT_VERSION says it is our sim-bridge (asked with MAV_CMD_REQUEST_MESSAGE);
+    False for anything else, a real PX4 or ArduPilot, or no answer within ``timeout_s``."""
+    got: asyncio.Future[int] = asyncio.get_running_loop().create_future()
+
+    def on_version(msg: Any) -> None:
+        if not got.done():
+            got.set_result(int(msg.uid))
+
+    unsubscribe = s.subscribe("AUTOPILOT_VERSION", on_version)
+    try:
+        s.send_to_autopilot(M.MAVLink_command_long_message(
+            *s.target, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0))
+        uid = await asyncio.wait_for(got, timeout_s)
+    except TimeoutError:
+        return False
+    finally:
+        unsubscribe()
+    return uid >> 40 == BRIDGE_UID_PREFIX
 
 
 async def request_stream(

@@ -48,7 +48,7 @@ from offboard.link.tlog import TlogWriter
 from offboard.service.configuration import check_configuration
 from offboard.service.engage import engage
 from offboard.service.flight import FlightLoop
-from offboard.service.handshake import POSITION_RATE_HZ, meet_vehicle, request_stream
+from offboard.service.handshake import POSITION_RATE_HZ, is_bundled_bridge, meet_vehicle, request_stream
 from offboard.service.live import LiveParams
 from offboard.service.modes import OutputSetup, flight_controller
 from offboard.service.mqtt import MqttLink
@@ -197,7 +197,8 @@ class Supervisor:
         s = self.session
         self.spec, vertical = await meet_vehicle(s, self.config, self.pset)
         if self.config.flavour_preset:
-            self._use_preset(self.spec.name)
+            # the bundled bridge speaks PX4/ArduPilot but flies the paper's plant: the generic presets are its own
+            self._use_preset(None if await is_bundled_bridge(s) else self.spec.name)
         rate = self.config.rate_hz or 1.0 / self.pset.ts_s
         self.loop = self._build_loop(1.0 / rate, vertical)
         unsub.append(s.subscribe_attitude(self.loop.on_sample))
@@ -207,8 +208,9 @@ class Supervisor:
         await request_stream(s, self.spec, M.MAVLINK_MSG_ID_ATTITUDE, rate, required=True)
         await request_stream(s, self.spec, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, POSITION_RATE_HZ, required=False)
 
-    def _use_preset(self, flavour: str) -> None:
-        """No --params: the autopilot's own shipped set, where there is one (offboard.service.presets)."""
+    def _use_preset(self, flavour: str | None) -> None:
+        """No --params: the autopilot's own shipped set, where there is one (offboard.service.presets);
+        ``flavour`` None: sim-bridge, the generic presets."""
         cfg = self.config
         name = preset_name(cfg.output, cfg.rate_hz, flavour)
         if name != self.pset.name:
@@ -216,7 +218,8 @@ class Supervisor:
             if cfg.attitude_filter_s is not None:
                 pset = dataclasses.replace(pset, attitude_filter_s=cfg.attitude_filter_s)
             self.pset = pset
-        log.info("parameter set %s (no --params: the preset for %s on %s)", self.pset.name, cfg.output, flavour)
+        log.info("parameter set %s (no --params: the preset for %s on %s)", self.pset.name, cfg.output,
+                 flavour or "sim-bridge")
 
     @property
     def p_gain(self) -> Vec3:

@@ -301,8 +301,10 @@ class Tuner:
         if max(abs(ref[0]), abs(ref[1])) > 0.8 * env_tilt:
             raise ParamError(f"reference tilt beyond 80 % of the envelope's {v['ENV_TILT_DEG']:g}°")
 
+        retune_kw = {k: x for k, x in kw.items() if k not in ("law", "p_gain")}  # the law never changes in flight
+
         def recipe(old: AttitudeController) -> AttitudeController:
-            return old.retuned(design, setup.model, **kw)  # type: ignore[arg-type]
+            return old.retuned(design, setup.model, **retune_kw)  # type: ignore[arg-type]
 
         def fresh() -> AttitudeController:
             return AttitudeController(design, setup.model, **kw)  # type: ignore[arg-type]

@@ -92,7 +92,11 @@ def test_signed_service_and_vehicle_refuse_unsigned_and_wrongly_signed_senders(
     assert "SET_ATTITUDE_TARGET" not in got_back  # setpoints go to the autopilot only
 
     assert read_param(v, "NDO_L") == 0.25  # no refused set changed anything
-    assert v.wait_mode("OFFBOARD").base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED  # still armed and flown
+    try:
+        hb = v.wait_mode("OFFBOARD")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}\n{s.output}") from None
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED  # still armed and flown
     assert s.proc.poll() is None
     code, _ = s.stop()
     assert code == 0, s.output

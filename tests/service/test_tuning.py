@@ -70,3 +70,28 @@ def test_a_start_beyond_the_usual_ranges_still_serves_a_table() -> None:
     assert t.table["STALE_S"] == 10.0 and t.table["THR_HOVER"] == 0.949
     with pytest.raises(ParamError, match="outside"):
         t.table.set("STALE_S", 20.0)
+
+
+@pytest.mark.parametrize("law", ["paper", "p"])
+def test_a_live_change_keeps_the_law_flown(law: str) -> None:
+    """The recipe a live set stages is a retune of the controller flying, whatever its law (a --law p flight once
+    crashed its loop on the first set: the law was passed to the retune)."""
+    from offboard.service.tuning import Tuner
+
+    base = offline_tuner(load_param_set("rates"), "rates", 100.0, "px4")
+    tuner = Tuner(base.pset, base.build(base.flown).design, ts_s=0.01, output="rates", flavour="px4",
+                  hover_thrust=0.5, envelope=base.build(base.flown).envelope, stale_s=0.5, rate_hz=100.0,
+                  in_control=lambda: True, law=law, p_gain=(4.0, 4.0, 1.0))  # type: ignore[arg-type]
+    flying = tuner.build(tuner.flown).fresh()
+    tuner.table.set("NDO_L", 0.25)
+    after = tuner.build(tuner.flown).recipe(flying)
+    assert after.law == law and after.p_gain == (4.0, 4.0, 1.0)
+
+
+def test_the_preset_without_params_is_the_autopilots_own_where_one_is_shipped() -> None:
+    from offboard.service.presets import preset_name
+
+    assert preset_name("rates", None, "px4") == "rates_px4"
+    assert preset_name("attitude", 250.0, "ardupilot") == "attitude_ardupilot"
+    assert preset_name("rates", 250.0, None) == "rates_250hz"  # sim-bridge, or not known yet
+    assert preset_name("actuator", None, "px4") == "flyable"
