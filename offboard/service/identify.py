@@ -124,11 +124,19 @@ def _describe(axis: int, f: LoopFit) -> str:
             f"VAF fit {f.vaf_fit:.3f}, check {f.vaf_check:.3f} ({f.samples} samples)")
 
 
-def _loop(output: str, fit: LoopFit | None, base: ParamSet, axis: int) -> AxisLoop:
-    """The loop the design is chosen for: the fit, or the base file's values for an axis not identified."""
+def _unidentified_delay(base: ParamSet, fits: dict[int, LoopFit], axis: int) -> float:
+    """An axis not identified: the longest delay measured on the others (the link's and the estimator's share
+    of it is every axis'), else the base file's."""
+    return max((f.delay_s for f in fits.values()), default=base.inner_loop.delays_s[axis])
+
+
+def _loop(output: str, fits: dict[int, LoopFit], base: ParamSet, axis: int) -> AxisLoop:
+    """The loop the design is chosen for: the fit, or the base file's loop with the delay measured on the
+    others for an axis not identified."""
     inner = base.inner_loop
+    fit = fits.get(axis)
     if fit is None:
-        return AxisLoop(output, inner.delays_s[axis], tau_s=inner.tau_s[axis],  # type: ignore[arg-type]
+        return AxisLoop(output, _unidentified_delay(base, fits, axis), tau_s=inner.tau_s[axis],  # type: ignore[arg-type]
                         omega_n_rad_s=inner.omega_n_rad_s[axis], zeta=inner.zeta[axis])
     return AxisLoop(output, fit.delay_s, fit.gain, tau_s=fit.tau_s, omega_n_rad_s=fit.omega_n_rad_s,  # type: ignore[arg-type]
                     zeta=fit.zeta, residual=0.0 if math.isnan(fit.residual_rms) else fit.residual_rms)
@@ -138,8 +146,8 @@ def choose_designs(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_h
     """Roll and pitch's design (for the slower of the two) and yaw's, chosen for the identified loops at the rate
     measured (:mod:`offboard.control.autodesign`); IdentificationError if either has no design with margin."""
     ts = 1.0 / rate_hz
-    tilt = slower(_loop(output, fits.get(0), base, 0), _loop(output, fits.get(1), base, 1))
-    yaw = _loop(output, fits.get(2), base, 2)
+    tilt = slower(_loop(output, fits, base, 0), _loop(output, fits, base, 1))
+    yaw = _loop(output, fits, base, 2)
     out: dict[str, Choice] = {}
     for name, loop in (("roll_pitch", tilt), ("yaw", yaw)):
         try:
@@ -173,10 +181,9 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
         for axis, f in fits.items():  # axes not identified keep the base design's values
             wn[axis], zeta[axis] = round(f.omega_n_rad_s, 4), round(f.zeta, 4)
         inner["omega_n_rad_s"], inner["zeta"] = wn, zeta
-    delays = base.inner_loop.delays_s
-    tilt_delay = max(fits[a].delay_s if a in fits else delays[a] for a in (0, 1))
+    tilt_delay = max(fits[a].delay_s if a in fits else _unidentified_delay(base, fits, a) for a in (0, 1))
     inner["delay_s"] = round(tilt_delay, 4)  # the predictor's, roll and pitch: the longer of the two
-    inner["yaw_delay_s"] = round(fits[2].delay_s if 2 in fits else delays[2], 4)
+    inner["yaw_delay_s"] = round(fits[2].delay_s if 2 in fits else _unidentified_delay(base, fits, 2), 4)
     raw["inner_loop"] = inner
     design: dict[str, Any] = {"ts_s": base.design_spec.ts_s}
     for name, c in choices.items():
