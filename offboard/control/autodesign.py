@@ -154,23 +154,25 @@ def _kept(design: ControllerDesign, loop: AxisLoop, ts_s: float, predicted: int,
     gains = (1.0,) if abs(loop.gain - 1.0) < 1e-3 else (loop.gain, 1.0)  # the fit's K, or none at all
     src: Source
     samples = max(3000, round(25.0 / (design_bandwidth(design) * ts_s)))
-    own = axis_overshoot(design, model, 0, source="none", samples=samples)[0]  # the design's own, ideal case
-    for src in ("none", "ndo"):
-        over = axis_overshoot(design, model, predicted, source=src, predicted_samples=predicted, samples=samples,
-                              plant=_plant(loop, ts_s, 1.0, loop.gain))[0]
-        if over > own + MAX_EXTRA_OVERSHOOT:
-            what = "NDO on" if src == "ndo" else "NDO off"
-            return (f"overshoots {over * 100:.0f} % with {what} on the identified loop (its own, ideal: "
-                    f"{own * 100:.0f} %; at most {MAX_EXTRA_OVERSHOOT * 100:.0f} points more)")
-        for scale in TAU_SPREAD:
+    # the cases most likely to fail first (NDO on, faster loop, longest delay): a refused rung costs one run
+    for src in ("ndo", "none"):
+        what = "NDO on" if src == "ndo" else "NDO off"
+        for scale in sorted(TAU_SPREAD):
             for k in gains:
                 plant = _plant(loop, ts_s, scale, k)
-                for n in (predicted, predicted + extra):
+                for n in (predicted + extra, predicted):
                     ok = axis_decays_with_delay(design, model, n, source=src, predicted_samples=predicted,
                                                 samples=samples, plant=plant)[0]
                     if not ok:
-                        what = "NDO on" if src == "ndo" else "NDO off"
                         return f"does not return to rest with {what}, time constant x{scale:g}, gain {k:g}, delay {n}"
+    own = axis_overshoot(design, model, 0, source="none", samples=samples)[0]  # the design's own, ideal case
+    for src in ("ndo", "none"):
+        what = "NDO on" if src == "ndo" else "NDO off"
+        over = axis_overshoot(design, model, predicted, source=src, predicted_samples=predicted, samples=samples,
+                              plant=_plant(loop, ts_s, 1.0, loop.gain))[0]
+        if over > own + MAX_EXTRA_OVERSHOOT:
+            return (f"overshoots {over * 100:.0f} % with {what} on the identified loop (its own, ideal: "
+                    f"{own * 100:.0f} %; at most {MAX_EXTRA_OVERSHOOT * 100:.0f} points more)")
     return None
 
 
