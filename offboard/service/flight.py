@@ -312,8 +312,11 @@ class FlightLoop:
         worst = max(abs(err[0]) if ax[0] else 0.0, abs(err[1]) if ax[1] else 0.0, abs(err[2]) if ax[2] else 0.0)
         if worst > env.divergence_error_rad:
             self._trip(f"diverged (attitude error {math.degrees(worst):.1f}° on a flown axis)")
-        osc = self.oscillation.update(now_s, (err[0] if ax[0] else 0.0, err[1] if ax[1] else 0.0,
-                                              err[2] if ax[2] else 0.0))
+        sines = self.reference.sines  # an axis asked to follow a sine has a periodic error of its own: not watched
+        w = (ax[0] and not any(sn.axis == 0 for sn in sines), ax[1] and not any(sn.axis == 1 for sn in sines),
+             ax[2] and not any(sn.axis == 2 for sn in sines)) if sines else ax
+        osc = self.oscillation.update(now_s, (err[0] if w[0] else 0.0, err[1] if w[1] else 0.0,
+                                              err[2] if w[2] else 0.0))
         if osc is not None:
             self._trip(osc.describe())
         st.controlled += 1

@@ -192,6 +192,18 @@ def test_a_yaw_limit_cycle_is_a_trip_with_its_axis_and_frequency() -> None:
             break
     assert trips and trips[0].startswith("sustained oscillation on yaw"), trips
     assert k * TS < 4.5 and "0.8" in trips[0]
+    # the same swing asked for (--ref-sine yaw:10:0.8) and lagged behind is tracking, not a limit cycle
+    from offboard.service.reference import Reference, Sine
+
+    loop, _ = make_loop()
+    loop.reference = Reference(sines=(Sine(2, math.radians(10.0), 0.8),))
+    trips.clear()
+    loop._on_trip = trips.append
+    loop.take_control()
+    for k in range(800):
+        yaw = 0.3 + math.radians(10.0) * math.sin(2 * math.pi * 0.8 * k * TS - 1.0)
+        loop.on_attitude(attitude(1000 + 10 * k, yaw=yaw, rates=0.0))
+    assert not trips, trips
 
 
 @settings(max_examples=200, deadline=None)
