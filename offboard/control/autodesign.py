@@ -5,7 +5,7 @@ poles the paper leaves to the designer (closed loop, model A(z), NDO) for what w
 (docs/paper-decisions.md, D17):
 
 * The poles are a ladder in one bandwidth ω (rad/s): closed loop double pole −ω, model A(z) double pole −2ω
-  (the ratio of the shipped presets: −4/−8), NDO pole −r·ω with r ∈ (5, 4, 3, 2) (shipped: 5).
+  (the ratio of the generic presets: −4/−8), NDO pole −r·ω with r from the noise rule below.
 * A candidate is **kept** only if the loop returns to rest (the controller's own code, :mod:`.margins`) with
   the NDO **and without it**, on the identified loop with
   – the delay the predictor assumes, and that delay plus a margin of max(2 samples, 50 % of it);
@@ -14,8 +14,8 @@ poles the paper leaves to the designer (closed loop, model A(z), NDO) for what w
 * The NDO's pole is capped by the noise the fit left: the observer turns a rate residual σ_r (rad/s) into a
   command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r ∈ (5, 4, 3, 2, 1,
   0.5) whose predicted command noise is at most σ_r itself is taken (the observer may at most double the noise
-  the command already carries; r = 0.5 otherwise). PX4 SIH showed why (2026-12-21): yaw's loop is 32 samples
-  slow, and with r = 5 the observer made its hover 4× noisier than without it (yaw RMS 0.11° against 0.03°).
+  the command already carries; r = 0.5 otherwise). PX4 SIH showed why (2026-12-21): yaw's τ is 32 samples,
+  and with r = 5 the observer made its hover 4× noisier than without it (yaw RMS 0.11° against 0.03°).
 * and, on the identified loop itself (τ, K, the predicted delay), the return from an offset overshoots at most
   15 points more than the same design does on its ideal loop (no delay, K = 1; the matched design's own is
   ~24 %), NDO on and off: a stable loop can still ring, and this keeps the damping the design was stated with.
