@@ -50,7 +50,7 @@ def handshake_and_configuration_check(gcs: Gcs, services: Callable[..., Service]
 
 def steps_and_sigint_hand_back(gcs: Gcs, services: Callable[..., Service], tmp_path: Path, *args: str) -> None:
     s, msgs = fly_steps(gcs, services, tmp_path, *args)
-    judged(s, msgs, " ".join(args) or "shipped rates design")
+    judged(s, msgs, " ".join(args) or "the autopilot's rates preset (no --params)")
     code, took = s.stop(signal.SIGINT)
     assert code == 0 and took < 5.0, s.output
     hb = gcs.wait_mode(gcs.sitl.hold)
