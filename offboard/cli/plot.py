@@ -31,7 +31,9 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2))
     else:
-        pk = summary["peak_abs_deg"]
+        pk, pe = summary["peak_abs_deg"], summary["peak_abs_error_deg"]
+        errs = ", ".join(f"{a} {pe[a]:.2f}" for a in ("roll", "pitch", "yaw") if pe[a] is not None)
         print(f"{summary['attitude_samples']} ATTITUDE and {summary['controller_samples']} OFB_CTL samples; "
-              f"peak |roll| {pk['roll']:.2f} deg, |pitch| {pk['pitch']:.2f} deg -> {out}")
+              f"peak |roll| {pk['roll']:.2f} deg, |pitch| {pk['pitch']:.2f} deg; peak |error| (deg) "
+              f"{errs or 'none recorded'} -> {out}")
     return EXIT_OK

@@ -100,6 +100,8 @@ def run_config(args: argparse.Namespace) -> tuple[Any, Any]:
 
     output = args.output or LAW_OUTPUT.get(law) or pset.inner_loop.output or "rates"
     check_law(law, output)
+    if getattr(args, "no_ndo", False) and law != "paper":
+        raise UsageError(f"--no-ndo is an option of the paper's law; --law {law} has no observer")
     p_gain = None
     if getattr(args, "p_gain", None) is not None:
         if law != "p":

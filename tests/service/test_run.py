@@ -427,3 +427,6 @@ def test_a_baseline_in_the_wrong_output_mode_is_refused() -> None:
     out = subprocess.run([sys.executable, "-m", "offboard.cli", "run", "--p-gain", "1", "2", "3"],
                          check=False, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "--p-gain is the gain of --law p" in out.stderr
+    out = subprocess.run([sys.executable, "-m", "offboard.cli", "run", "--law", "p", "--no-ndo"],
+                         check=False, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "--no-ndo is an option of the paper's law" in out.stderr
