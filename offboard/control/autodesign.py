@@ -34,7 +34,7 @@ from typing import Any, Literal
 
 from offboard.control.design import AxisDesigns, ControllerDesign, DesignSpec, design_controller
 from offboard.control.errors import ControlError, DesignError
-from offboard.control.margins import Source, axis_decays_with_delay, axis_overshoot
+from offboard.control.margins import Source, axis_overshoot, axis_return_from_offset
 from offboard.control.model import AttitudeLoopModel, PlantModel, RateLoopModel, Vec3
 
 __all__ = ["LADDER_RAD_S", "NDO_RATIOS", "AxisLoop", "Choice", "candidate_spec", "choose_axis", "combine", "slower"]
@@ -155,23 +155,27 @@ def _kept(design: ControllerDesign, loop: AxisLoop, ts_s: float, predicted: int,
     src: Source
     samples = max(3000, round(25.0 / (design_bandwidth(design) * ts_s)))
     # the cases most likely to fail first (NDO on, faster loop, longest delay): a refused rung costs one run
+    over: dict[str, float] = {}  # the overshoot on the identified loop, where a decay run already flew it
     for src in ("ndo", "none"):
         what = "NDO on" if src == "ndo" else "NDO off"
         for scale in sorted(TAU_SPREAD):
             for k in gains:
                 plant = _plant(loop, ts_s, scale, k)
                 for n in (predicted + extra, predicted):
-                    ok = axis_decays_with_delay(design, model, n, source=src, predicted_samples=predicted,
-                                                samples=samples, plant=plant)[0]
-                    if not ok:
+                    ok, shoot = axis_return_from_offset(design, model, n, source=src, predicted_samples=predicted,
+                                                        samples=samples, plant=plant)
+                    if not ok[0]:
                         return f"does not return to rest with {what}, time constant x{scale:g}, gain {k:g}, delay {n}"
+                    if scale == 1.0 and k == loop.gain and n == predicted:
+                        over[src] = shoot[0]
     own = axis_overshoot(design, model, 0, source="none", samples=samples)[0]  # the design's own, ideal case
     for src in ("ndo", "none"):
         what = "NDO on" if src == "ndo" else "NDO off"
-        over = axis_overshoot(design, model, predicted, source=src, predicted_samples=predicted, samples=samples,
-                              plant=_plant(loop, ts_s, 1.0, loop.gain))[0]
-        if over > own + MAX_EXTRA_OVERSHOOT:
-            return (f"overshoots {over * 100:.0f} % with {what} on the identified loop (its own, ideal: "
+        if src not in over:
+            over[src] = axis_overshoot(design, model, predicted, source=src, predicted_samples=predicted,
+                                       samples=samples, plant=_plant(loop, ts_s, 1.0, loop.gain))[0]
+        if over[src] > own + MAX_EXTRA_OVERSHOOT:
+            return (f"overshoots {over[src] * 100:.0f} % with {what} on the identified loop (its own, ideal: "
                     f"{own * 100:.0f} %; at most {MAX_EXTRA_OVERSHOOT * 100:.0f} points more)")
     return None
 

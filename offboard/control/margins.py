@@ -20,13 +20,20 @@ from offboard.control.controller import AttitudeController, AttitudeMeasurement,
 from offboard.control.design import AxisDesigns, ControllerDesign
 from offboard.control.model import PlantModel, Vec3
 
-__all__ = ["axis_decays_with_delay", "axis_delay_margins", "axis_overshoot", "decays_with_delay", "delay_margin"]
+__all__ = [
+    "axis_decays_with_delay",
+    "axis_delay_margins",
+    "axis_overshoot",
+    "axis_return_from_offset",
+    "decays_with_delay",
+    "delay_margin",
+]
 
 Source = Literal["ndo", "none"]
 START_RAD = 0.1
 
 
-def _from_offset(
+def axis_return_from_offset(
     design: ControllerDesign | AxisDesigns,
     model: PlantModel,
     delay_samples: int | Delays,
@@ -36,7 +43,8 @@ def _from_offset(
     predicted_samples: int | Delays = 0,
     plant: PlantModel | None = None,
 ) -> tuple[tuple[bool, bool, bool], Vec3]:
-    """(per axis: returned to rest, overshoot past zero as a fraction of the 0.1 rad start)."""
+    """One return from 0.1 rad on every axis: (per axis, returned to rest; per axis, the overshoot past zero as
+    a fraction of the start). :func:`axis_decays_with_delay` and :func:`axis_overshoot` are its two halves."""
     ctl = AttitudeController(design, model, disturbance=source, delay_samples=predicted_samples)
     actual = delays_of(delay_samples)
     ts = ctl.ts_s
@@ -94,8 +102,8 @@ def axis_decays_with_delay(
     up is failed and held at rest from then on, so that it does not fail the others with it (the controller
     still sees it: on a coupled model the others' verdict is then the one with that axis at rest). ``plant``: the
     loop the commands really drive, where it is not the controller's ``model`` (a τ or gain off the identified)."""
-    return _from_offset(design, model, delay_samples, source=source, samples=samples,
-                        predicted_samples=predicted_samples, plant=plant)[0]
+    return axis_return_from_offset(design, model, delay_samples, source=source, samples=samples,
+                                   predicted_samples=predicted_samples, plant=plant)[0]
 
 
 def axis_overshoot(
@@ -110,8 +118,8 @@ def axis_overshoot(
 ) -> Vec3:
     """Per axis: how far past zero the return from 0.1 rad swings, as a fraction of 0.1 rad (0: no overshoot;
     inf: blew up). The same run as :func:`axis_decays_with_delay`."""
-    return _from_offset(design, model, delay_samples, source=source, samples=samples,
-                        predicted_samples=predicted_samples, plant=plant)[1]
+    return axis_return_from_offset(design, model, delay_samples, source=source, samples=samples,
+                                   predicted_samples=predicted_samples, plant=plant)[1]
 
 
 def decays_with_delay(
