@@ -39,7 +39,7 @@ from offboard.link.mavlink import mavlink
 from offboard.link.params import ParamTable
 from sim_bridge.disturbance import Profile, constant_profile, eq30, paper_profile, zero_profile
 from sim_bridge.dynamics import QuadrotorPlant
-from sim_bridge.inner_loops import Gains, InnerLoops
+from sim_bridge.inner_loops import Gains, InnerLoops, delayed
 from sim_bridge.sensors import AttitudeSensor
 from sim_bridge.sim_params import DIST_UNITS
 
@@ -112,6 +112,7 @@ class Autopilot:
         self._inner_accum = 0.0
         self._moments: Vec3 = (0.0, 0.0, 0.0)
         self._u1 = 0.0
+        self._yaw_sp_line: deque[float] = deque()
         params.on_change(self._param_changed)
 
     # -- configuration -----------------------------------------------------------------------
@@ -219,9 +220,13 @@ class Autopilot:
         t = self.plant.t_s
         self.plant = self._new_plant()
         self.plant.t_s = t
-        self.loops.reset()
+        self._reset_loops()
         self.sensor.reset()
         self._configure_sensor()
+
+    def _reset_loops(self) -> None:
+        self.loops.reset()
+        self._yaw_sp_line.clear()
 
     # -- gains -------------------------------------------------------------------------------
     def gains(self) -> Gains:
@@ -229,6 +234,8 @@ class Autopilot:
         return Gains(
             p["SIM_ATT_P"], p["SIM_RATE_P"], p["SIM_RATE_I"], p["SIM_RATE_D"], p["SIM_RATE_MAX"], p["SIM_U_MAX"],
             yaw_att_p=p["SIM_YAW_ATT_P"] or p["SIM_ATT_P"], yaw_rate_p=p["SIM_YAW_RATE_P"] or p["SIM_RATE_P"],
+            yaw_rate_i=p["SIM_YAW_RATE_I"] if p["SIM_YAW_RATE_I"] >= 0 else p["SIM_RATE_I"],
+            yaw_lag_s=p["SIM_YAW_LAG_S"],
         )
 
     @property
@@ -267,7 +274,7 @@ class Autopilot:
         if not arm:
             if self.armed:
                 self.armed = False
-                self.loops.reset()
+                self._reset_loops()
                 self.events.append(Event(SEV_INFO, "Disarmed"))
             return ACCEPTED, "disarmed"
         if self.armed:
@@ -291,7 +298,7 @@ class Autopilot:
         self.armed_at_s = now
         self.hold_yaw = self.euler[2]
         self._apply_disturbance(self.plant)
-        self.loops.reset()
+        self._reset_loops()
         self.events.append(Event(SEV_INFO, "Armed" + (" (forced)" if force else "")))
         return ACCEPTED, "armed"
 
@@ -309,7 +316,7 @@ class Autopilot:
 
     def _enter(self, mode: Mode) -> None:
         if mode != self.mode:
-            self.loops.reset()
+            self._reset_loops()
             self.takeoff_alt_m = None
         self.mode = mode
         self.failsafe = False
@@ -456,8 +463,9 @@ class Autopilot:
             self.rate_sp = (0.0, 0.0, 0.0)
             return
         if behaviour is Behaviour.EXTERNAL:
-            if sp.kind == "rates":
-                self.rate_sp = sp.rates
+            if sp.kind == "rates":  # ArduPilot shapes a guided yaw-rate target (SIM_YAW_SP_LAG_S)
+                yaw = delayed(self._yaw_sp_line, sp.rates[2], dt_inner, self.params["SIM_YAW_SP_LAG_S"])
+                self.rate_sp = (sp.rates[0], sp.rates[1], yaw)
             else:
                 self.att_sp = sp.q
                 self.rate_sp = InnerLoops.attitude_to_rates(sp.q, self.euler, gains)

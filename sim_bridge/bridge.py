@@ -42,6 +42,7 @@ from offboard.link.throttle import Throttle
 from offboard.link.transport import Link, parse_url
 from sim_bridge import telemetry
 from sim_bridge.autopilot import ACCEPTED, DENIED, FORCE_ARM_MAGIC, Autopilot
+from sim_bridge.calibration import calibration
 from sim_bridge.forwarding import PX4_FORWARD_INTERVAL_S, ForwardBuffer
 from sim_bridge.px4_timing import Px4StreamClock
 from sim_bridge.sim_params import build_param_table
@@ -84,6 +85,7 @@ class BridgeConfig:
     sysid: int = 1
     compid: int = 1
     lockstep: bool = False
+    calibrated: bool = False  # the flavour's inner loops, delays and timing as its real SITL showed (calibration)
     security: LinkSecurity = field(default_factory=LinkSecurity)  # signing key, sysid allowlist
 
     def __post_init__(self) -> None:
@@ -111,7 +113,8 @@ class SimBridge:
     def __init__(self, config: BridgeConfig) -> None:
         self.config = config
         self.flavour: FlavourSpec = flavour_spec(config.flavour)
-        self.params: ParamTable = build_param_table(config.pset, self.flavour.name)
+        defaults = calibration(self.flavour.name) if config.calibrated else None
+        self.params: ParamTable = build_param_table(config.pset, self.flavour.name, defaults)
         self.ap = Autopilot(self.flavour, self.params, config.pset.vehicle)
         self.links: list[Link] = [
             Link(parse_url(u), Codec(config.sysid, config.compid), self._on_message, index=i,

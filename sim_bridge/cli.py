@@ -42,6 +42,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--sysid", type=int, default=1)
     p.add_argument("--compid", type=int, default=1, help="autopilot component id (MAVSDK needs 1)")
     p.add_argument("--lockstep", action="store_true", help="advance one control sample per received setpoint")
+    p.add_argument("--calibrated", action="store_true",
+                   help="inner loops per axis, delays and ATTITUDE timing as the flavour's real SITL showed "
+                        "(PX4 SIH, ArduCopter SITL; sim_bridge.calibration): SIM_* defaults, still settable")
     p.add_argument("--params", help="parameter file or shipped set (vehicle, limits, [scenario] start/disturbance)")
     p.add_argument("--log-level", default="INFO", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     add_security_args(p)
@@ -64,6 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sysid=args.sysid,
             compid=args.compid,
             lockstep=args.lockstep,
+            calibrated=args.calibrated,
             security=security_from_args(args),
         )
     except (ControlError, OffboardError, ValueError) as exc:

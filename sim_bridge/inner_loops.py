@@ -12,13 +12,27 @@ away from level, which a real rate loop acting on body torques does not have.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass
 
 from offboard.control.kinematics import body_rates_from_euler_rates, euler_accel_from_body_accel
 from offboard.control.model import Vec3
 from offboard.link.frames import Quat, quat_from_euler, quat_mul
 
-__all__ = ["Gains", "InnerLoops"]
+__all__ = ["Gains", "InnerLoops", "delayed"]
+
+
+def delayed(line: deque[float], value: float, dt: float, lag_s: float) -> float:
+    """``value`` as it was ``lag_s`` ago on a line fed every ``dt`` (whole steps; the oldest held until the
+    line fills; no lag: the value itself, and the line emptied)."""
+    if lag_s <= 0.0 or dt <= 0.0:
+        line.clear()
+        return value
+    line.append(value)
+    keep = max(1, round(lag_s / dt)) + 1
+    while len(line) > keep:
+        line.popleft()
+    return line[0]
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,6 +45,8 @@ class Gains:
     u_max: float = 24.0
     yaw_att_p: float | None = None  # None: att_p (PX4 tunes yaw apart: MC_YAW_P, MC_YAWRATE_P)
     yaw_rate_p: float | None = None  # None: rate_p
+    yaw_rate_i: float | None = None  # None: rate_i
+    yaw_lag_s: float = 0.0  # the yaw rate setpoint reaches the loop this late (a real yaw answers late)
 
     @property
     def att_p_axes(self) -> Vec3:
@@ -42,15 +58,25 @@ class Gains:
         y = self.rate_p if self.yaw_rate_p is None else self.yaw_rate_p
         return (self.rate_p, self.rate_p, y)
 
+    @property
+    def rate_i_axes(self) -> Vec3:
+        y = self.rate_i if self.yaw_rate_i is None else self.yaw_rate_i
+        return (self.rate_i, self.rate_i, y)
+
 
 class InnerLoops:
     def __init__(self) -> None:
         self._integ = [0.0, 0.0, 0.0]
         self._prev_rate: Vec3 | None = None
+        self._yaw_line: deque[float] = deque()
 
     def reset(self) -> None:
         self._integ = [0.0, 0.0, 0.0]
         self._prev_rate = None
+        self._yaw_line.clear()
+
+    def _lagged_yaw(self, yaw_sp: float, dt: float, lag_s: float) -> float:
+        return delayed(self._yaw_line, yaw_sp, dt, lag_s)
 
     @staticmethod
     def attitude_to_rates(q_sp: Quat, euler: Vec3, gains: Gains, yaw_rate_ff: float = 0.0) -> Vec3:
@@ -82,11 +108,13 @@ class InnerLoops:
         errs = [0.0, 0.0, 0.0]
         alpha_b = [0.0, 0.0, 0.0]
         kp = gains.rate_p_axes
+        ki = gains.rate_i_axes
+        sps = (rate_sp[0], rate_sp[1], self._lagged_yaw(rate_sp[2], dt, gains.yaw_lag_s))
         for a in range(3):
-            sp = rate_sp[a] if math.isfinite(rate_sp[a]) else 0.0
+            sp = sps[a] if math.isfinite(sps[a]) else 0.0
             errs[a] = sp - omega[a]
             d_omega = (omega[a] - prev[a]) / dt if dt > 0 else 0.0
-            alpha_b[a] = kp[a] * errs[a] + gains.rate_i * self._integ[a] - gains.rate_d * d_omega
+            alpha_b[a] = kp[a] * errs[a] + ki[a] * self._integ[a] - gains.rate_d * d_omega
         try:
             accel = euler_accel_from_body_accel(euler, euler_rate, (alpha_b[0], alpha_b[1], alpha_b[2]))
         except ValueError:  # gimbal lock: fall back to the body demand

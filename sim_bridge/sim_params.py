@@ -7,6 +7,7 @@ fixed at start-up (clients cache them by index).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 from offboard.control.params import ParamSet
 from offboard.link.frames import ned_from_paper
@@ -20,7 +21,8 @@ _UNIT_CODE = {v: k for k, v in DIST_UNITS.items()}
 _TYPE_CODE = {"zero": 0, "constant": 1, "paper": 2, "file": 0}
 
 
-def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
+def build_param_table(pset: ParamSet, flavour: Flavour, defaults: dict[str, float] | None = None) -> ParamTable:
+    """The bridge's parameters; ``defaults`` replaces the defaults of the names it holds (``--calibrated``)."""
     v = pset.vehicle
     sc = pset.scenario
     init = ned_from_paper(tuple(sc.get("initial_euler_deg", [0.0, 0.0, 0.0])))
@@ -49,6 +51,11 @@ def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
         ParamSpec("SIM_RATE_MAX", 3.5, 0.1, 20.0, description="largest body-rate setpoint, rad/s"),
         ParamSpec("SIM_YAW_ATT_P", 0.0, 0.0, 50.0, description="yaw attitude P (0: SIM_ATT_P), like PX4 MC_YAW_P"),
         ParamSpec("SIM_YAW_RATE_P", 0.0, 0.0, 500.0, description="yaw rate P (0: SIM_RATE_P), like PX4 MC_YAWRATE_P"),
+        ParamSpec("SIM_YAW_RATE_I", -1.0, -1.0, 500.0, description="yaw rate I (-1: SIM_RATE_I), as PX4 MC_YAWRATE_I"),
+        ParamSpec("SIM_YAW_LAG_S", 0.0, 0.0, 0.3,
+                  description="yaw rate setpoint lag inside the rate loop, every mode, s (PX4: yaw is rotor speed)"),
+        ParamSpec("SIM_YAW_SP_LAG_S", 0.0, 0.0, 0.3,
+                  description="lag of an offboard yaw-rate setpoint only, s (ArduPilot shapes guided rate targets)"),
         ParamSpec(
             "SIM_DIST_TYPE",
             _TYPE_CODE.get(dist, 0),
@@ -124,6 +131,13 @@ def build_param_table(pset: ParamSet, flavour: Flavour) -> ParamTable:
             ParamSpec("GUID_OPTIONS", 0, 0, 4095, "int32", "bit 3 (8): SET_ATTITUDE_TARGET thrust is thrust"),
             ParamSpec("MOT_THST_HOVER", 0.37, 0.125, 0.6875, description="hover thrust (normalized)"),
         ]
+
+    if defaults:
+        known = {s.name for s in specs}
+        unknown = sorted(set(defaults) - known)
+        if unknown:
+            raise ValueError(f"no such bridge parameter: {', '.join(unknown)}")
+        specs = [replace(s, default=defaults[s.name]) if s.name in defaults else s for s in specs]
 
     def validate(name: str, value: float) -> str | None:
         if name in {"SIM_INNER_HZ", "SIM_TS"}:

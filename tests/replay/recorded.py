@@ -32,9 +32,11 @@ def tlog_path(name: str) -> Path:
     return path
 
 
-def frames(name: str) -> Iterator[Any]:
-    """Every message of a recording, in order, each with ``_timestamp`` (s, Unix) as recorded."""
-    m = mavutil.mavlink_connection(str(tlog_path(name)), dialect="ardupilotmega")
+def frames(name: str | Path) -> Iterator[Any]:
+    """Every message of a recording (a name in tests/data/sitl, or a .tlog's path), in order, each with
+    ``_timestamp`` (s, Unix) as recorded."""
+    path = name if isinstance(name, Path) else tlog_path(name)
+    m = mavutil.mavlink_connection(str(path), dialect="ardupilotmega")
     try:
         while (msg := m.recv_match()) is not None:
             if msg.get_type() != "BAD_DATA":
@@ -72,7 +74,7 @@ def attitude_stream(name: str, sysid: int = 1, compid: int = 1) -> Stream:
     return Stream(t, lost)
 
 
-def excitation_rows(name: str, axis: int) -> list[tuple[int, float, float]]:
+def excitation_rows(name: str | Path, axis: int) -> list[tuple[int, float, float]]:
     """(time_boot_ms, body-rate setpoint we sent on ``axis``, the body rate the autopilot reported) for every
     ATTITUDE answered with a rates setpoint — what `identify` logs live (service/flight.py, ExcitationLog)."""
     field = ("body_roll_rate", "body_pitch_rate", "body_yaw_rate")[axis]
@@ -122,6 +124,21 @@ def modes(name: str, flavour: str) -> list[tuple[float, str, bool]]:
     return out
 
 
+def doublet_trains(name: str | Path, amplitude_deg: float = 10.0) -> dict[str, tuple[float, list[Row]]]:
+    """Per axis: (the check half's start, s, the doublet train's rows) of recording ``name``, cut as identify
+    cut them live."""
+    from offboard.service.identify import AXES, doublets
+
+    signal, split_s, total_s = doublets(math.radians(amplitude_deg))
+    out: dict[str, tuple[float, list[Row]]] = {}
+    after = 0.0
+    for axis, axis_name in enumerate(AXES):
+        start, seg = doublet_train(excitation_rows(name, axis), after, signal, total_s)
+        out[axis_name] = (start / 1000.0 + split_s, seg)
+        after = start + 1000 * total_s
+    return out
+
+
 def refit_identification(name: str, amplitude_deg: float = 10.0,
                          max_delay_s: float = 0.1) -> dict[str, tuple[Any, dict[str, Any]]]:
     """Per axis: (the fit of the doublets cut from recording ``name``, the fit ``name``.live.toml says identify
@@ -129,18 +146,13 @@ def refit_identification(name: str, amplitude_deg: float = 10.0,
     import tomllib
 
     from offboard.control.identify import fit_first_order
-    from offboard.service.identify import AXES, doublets
 
     live = tomllib.loads((DATA / f"{name}.live.toml").read_text())["identification"]
-    signal, split_s, total_s = doublets(math.radians(amplitude_deg))
     out: dict[str, tuple[Any, dict[str, Any]]] = {}
-    after = 0.0
-    for axis, axis_name in enumerate(AXES):
-        start, seg = doublet_train(excitation_rows(name, axis), after, signal, total_s)
+    for axis_name, (split, seg) in doublet_trains(name, amplitude_deg).items():
         fit = fit_first_order([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
-                              split_s=start / 1000.0 + split_s, max_delay_s=max_delay_s)
+                              split_s=split, max_delay_s=max_delay_s)
         out[axis_name] = (fit, live[axis_name])
-        after = start + 1000 * total_s
     return out
 
 

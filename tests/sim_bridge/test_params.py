@@ -12,6 +12,9 @@ from typing import Any
 import pytest
 from pymavlink import mavparm, mavutil
 
+from sim_bridge.cli import default_param_set
+from sim_bridge.sim_params import build_param_table
+
 from .conftest import Bridge, gcs, recv, recv_until, run_mavproxy
 
 M = mavutil.mavlink
@@ -105,7 +108,8 @@ def test_mavproxy_lists_and_sets(start_bridge: Callable[..., Bridge], tmp_path: 
             ("param show COM_OBL_RC_ACT", 0.5),
         ],
     )
-    assert "Received 42 parameters" in out  # every one of them (param_count)
+    count = len(build_param_table(default_param_set(), "px4"))
+    assert f"Received {count} parameters" in out  # every one of them (param_count)
     assert "COM_OBL_RC_ACT   4" in out
     saved = (tmp_path / "mav.parm").read_text()
     assert "SIM_MASS" in saved and "COM_OF_LOSS_T" in saved
