@@ -40,7 +40,7 @@ def test_the_parameter_file_designs_with_margin_and_loads_in_the_service(tmp_pat
                         str(f))
     assert exported.returncode == 0, exported.stderr
     tau_y = next(line.split("\t") for line in f.read_text().splitlines() if "\tTAU_Y\t" in line)
-    assert abs(float(tau_y[3]) - 0.4256) < 1e-4  # QGroundControl's .params: the yaw loop's own tau
+    assert abs(float(tau_y[3]) - 0.4154) < 1e-4  # QGroundControl's .params: the yaw loop's own tau
 
 
 def test_the_campaign_runs_and_reports(tmp_path: Path) -> None:

@@ -13,9 +13,12 @@ poles the paper leaves to the designer (closed loop, model A(z), NDO) for what w
   – the identified gain K (rates: the model carries it; ArduCopter's yaw answered 1.5–1.8×) and K = 1.
 * The NDO's pole is capped by the noise the fit left: the observer turns a rate residual σ_r (rad/s) into a
   command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r ∈ (5, 4, 3, 2, 1,
-  0.5) whose predicted command noise is at most σ_r itself is taken (the observer may at most double the noise
-  the command already carries; r = 0.5 otherwise). PX4 SIH showed why (2026-12-21): yaw's τ is 32 samples,
-  and with r = 5 the observer made its hover 4× noisier than without it (yaw RMS 0.11° against 0.03°).
+  0.5, 0.2, 0.1, 0.05, 0.02) whose predicted command noise is at most σ_r itself is taken (the observer may
+  add at most the noise the command already carries; r = 0.02 otherwise). PX4 SIH showed why (2026-12-21):
+  yaw's τ is 42 samples, and with r = 5 the observer made its hover 4× noisier than without it (yaw RMS 0.11°
+  against 0.03°); with r = 0.5 (the ladder's floor until 2026-12-21; predicted 3.6 σ_r, measured: the yaw-rate
+  command's noise 2.0 against 1.34 °/s without) still 2× (yaw RMS 0.21° against 0.11°). A slow loop with a
+  noisy fit gets an observer that only follows slow disturbances: on PX4's yaw rates loop −0.06 rad/s.
 * and, on the identified loop itself (τ, K, the predicted delay), the return from an offset overshoots at most
   15 points more than the same design does on its ideal loop (no delay, K = 1; the matched design's own is
   ~24 %), NDO on and off: a stable loop can still ring, and this keeps the damping the design was stated with.
@@ -39,8 +42,8 @@ from offboard.control.model import AttitudeLoopModel, PlantModel, RateLoopModel,
 
 __all__ = ["LADDER_RAD_S", "NDO_RATIOS", "AxisLoop", "Choice", "candidate_spec", "choose_axis", "combine", "slower"]
 
-LADDER_RAD_S = (8.0, 6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 1.5, 1.2, 1.0, 0.8, 0.6, 0.5)
-NDO_RATIOS = (5.0, 4.0, 3.0, 2.0, 1.0, 0.5)
+LADDER_RAD_S = (16.0, 12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 1.5, 1.2, 1.0, 0.8, 0.6, 0.5)
+NDO_RATIOS = (5.0, 4.0, 3.0, 2.0, 1.0, 0.5, 0.2, 0.1, 0.05, 0.02)
 TAU_SPREAD = (0.7, 1.0, 1.4)
 DELAY_MARGIN_FRACTION = 0.5
 NOISE_RATIO = 1.0
@@ -90,12 +93,13 @@ class Choice:
         return {
             "closed_loop_poles_rad_s": [-self.bandwidth_rad_s] * 2,
             "model_poles_rad_s": [-2.0 * self.bandwidth_rad_s] * 2,
-            "ndo_pole_rad_s": -self.ndo_ratio * self.bandwidth_rad_s,
+            "ndo_pole_rad_s": round(-self.ndo_ratio * self.bandwidth_rad_s, 6),
             "predicted_samples": self.predicted_samples,
             "checked_delay_samples": self.checked_delay_samples,
             "predicted_command_noise": round(self.predicted_command_noise, 5),
             "rule": "fastest rung of the ladder that returns to rest with and without the NDO on the identified "
-                    "loop, tau -30/+40 %, the identified gain, and the delay + max(2 samples, 50 %) (D17)",
+                    "loop, tau -30/+40 %, the identified gain, and the delay + max(2 samples, 50 %); the NDO the "
+                    "fastest ratio whose predicted command noise is at most the fit's residual (D17)",
             "refused": list(self.rejected),
         }
 

@@ -189,7 +189,7 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
     for name, c in choices.items():
         poles = {"model_poles_rad_s": [-2.0 * c.bandwidth_rad_s] * 2,
                  "closed_loop_poles_rad_s": [-c.bandwidth_rad_s] * 2,
-                 "ndo_pole_rad_s": -c.ndo_ratio * c.bandwidth_rad_s}
+                 "ndo_pole_rad_s": round(-c.ndo_ratio * c.bandwidth_rad_s, 6)}
         if name == "roll_pitch":
             design |= poles | {"model_numerator": "unity_dc", "precontroller": base.design_spec.precontroller}
             if base.design_spec.rho[0] != 1.0:
