@@ -125,14 +125,22 @@ def test_ardupilot_guid_timeout_over_1_s_is_refused_naming_it(
 
 
 def test_kill_9_leaves_the_vehicle_to_px4s_failsafe_and_no_setpoint_follows(
-    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
 ) -> None:
     v = vehicle("--flavour", "px4")
-    s = service("--connect", v.url, "--engage", "--arm", "--configure")
+    tlog = tmp_path / "flight.tlog"
+    s = service("--connect", v.url, "--engage", "--arm", "--configure", "--tlog", str(tlog))
     s.wait_for(r"in control", 20)
-    time.sleep(1.0)
-    t_kill = time.monotonic()
+    time.sleep(3.0)
+    t_kill, wall_kill = time.monotonic(), time.time()
     s.proc.send_signal(signal.SIGKILL)
+    # the flight record holds the flight up to the kill, less at most its one-second flush interval
+    log = mavutil.mavlink_connection(str(tlog))
+    try:
+        stamps = [m._timestamp for m in iter(log.recv_match, None)]
+    finally:
+        log.close()
+    assert stamps and wall_kill - stamps[-1] < 1.2, (len(stamps), wall_kill - stamps[-1] if stamps else None)
     st = v.recv("STATUSTEXT", 4.0, lambda m: "Failsafe activated" in m.text)
     assert st is not None, "PX4's offboard-loss failsafe did not fire: a setpoint is still arriving"
     assert 0.9 <= time.monotonic() - t_kill <= 2.0  # COM_OF_LOSS_T = 1 s after the last setpoint
