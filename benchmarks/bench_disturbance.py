@@ -107,13 +107,17 @@ class Gcs:
             pass
 
     def attitude(self, seconds: float) -> np.ndarray:
-        """(t, roll, pitch, yaw) rad, ``seconds`` of the autopilot's ATTITUDE."""
-        rows = []
-        deadline = time.monotonic() + seconds
+        """(t, roll, pitch, yaw) rad, ``seconds`` of the autopilot's ATTITUDE on its own clock (time_boot_ms: a
+        SITL slower than real time on a loaded machine — PX4 SIH at 0.7-0.9x on 2026-12-21 — is held as long in
+        simulated seconds; at most three times that in wall time)."""
+        rows: list[tuple[float, float, float, float]] = []
+        deadline = time.monotonic() + 3.0 * seconds
         while (left := deadline - time.monotonic()) > 0:
-            a = self.m.recv_match(type="ATTITUDE", blocking=True, timeout=left)
+            a = self.m.recv_match(type="ATTITUDE", blocking=True, timeout=min(left, 1.0))
             if a is not None and a.get_srcComponent() == 1:
                 rows.append((a.time_boot_ms / 1000.0, a.roll, a.pitch, a.yaw))
+                if rows[-1][0] - rows[0][0] >= seconds:
+                    break
         return np.array(rows)
 
 
@@ -222,11 +226,14 @@ def fly(g: Gcs, args: argparse.Namespace, law: str, dist: Disturbance, first: bo
         for k, v in dist.params.items():
             g.param(k, v, is_int=k in INT_PARAMS)
         g.drain()
+        wall0 = time.monotonic()
         att = g.attitude(args.hold_s)
+        wall = time.monotonic() - wall0
         for k, v in dist.clear.items():
             g.param(k, v, is_int=k in INT_PARAMS)
         row |= metrics(att, heading) if len(att) else {"error": "no ATTITUDE"}
         row["samples"] = len(att)
+        row["sitl_speed"] = round(float(att[-1, 0] - att[0, 0]) / wall, 3) if len(att) > 1 and wall > 0 else None
         row["tripped"] = s.tripped
     finally:
         s.stop()

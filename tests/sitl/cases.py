@@ -99,7 +99,10 @@ def parameters_through_routing_with_mavproxy(services: Callable[..., Service], t
     try:
         count = int(s.wait_for(r"parameter server: (\d+) parameters").group(1))
         out = mavproxy(s_info.gcs_url, tmp_path, [
-            ("set target_component 191", 0.5), ("param fetch", 8.0), ("param set NDO_L 0.2", 3.0),
+            # MAVProxy sets only a name it holds: on a loaded machine (2026-12-21: 15-40 % CPU steal) the list
+            # through PX4's forwarding took longer than 8 s once, so NDO_L is fetched by name before the set
+            ("set target_component 191", 0.5), ("param fetch", 10.0), ("param fetch NDO_L", 2.0),
+            ("param set NDO_L 0.2", 3.0),
             ("param show NDO_L", 1.0), ("set target_component 1", 0.5),
         ])
         got = [int(n) for n in re.findall(r"Received (\d+) parameters", out)]

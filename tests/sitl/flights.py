@@ -39,10 +39,29 @@ def fly_steps(gcs: Gcs, services: Callable[..., Service], tmp_path: Path, *args:
     s.wait_for(r"in control", 150)  # the autopilot takes tens of seconds after boot before it arms
     engaged = time.time()
     gcs.drain()
-    msgs = gcs.collect(FLIGHT_S - (time.time() - engaged))
+    msgs: list[Any] = []
+    anchor: tuple[float, int] | None = None  # (s since engaging, time_boot_ms) of the first ATTITUDE
+    # on the autopilot's clock, as the service's reference runs: a SITL slower than real time (PX4 SIH on a
+    # loaded machine ran at 0.7-0.9x on 2026-12-21) flies the same schedule in more wall seconds
+    while time.time() - engaged < 3 * FLIGHT_S:
+        msgs += gcs.collect(1.0)
+        if anchor is None:
+            first = next((m for m in msgs if m.get_type() == "ATTITUDE"), None)
+            if first is not None:
+                anchor = (first._timestamp - engaged, int(first.time_boot_ms))
+        last = next((m for m in reversed(msgs) if m.get_type() == "ATTITUDE"), None)
+        if anchor is not None and last is not None and since_engage(last, anchor, engaged) >= FLIGHT_S:
+            break
     for m in msgs:
-        m._since_engage = m._timestamp - engaged
+        m._since_engage = since_engage(m, anchor, engaged) if anchor is not None else m._timestamp - engaged
     return s, msgs
+
+
+def since_engage(m: Any, anchor: tuple[float, int], engaged: float) -> float:
+    """Seconds since engaging: on the autopilot's clock (time_boot_ms) where the message carries it, else on
+    the wall clock (HEARTBEAT, STATUSTEXT)."""
+    boot = getattr(m, "time_boot_ms", None)
+    return anchor[0] + (int(boot) - anchor[1]) / 1000.0 if boot is not None else float(m._timestamp) - engaged
 
 
 def unwrap_deg(values: list[float]) -> np.ndarray:
