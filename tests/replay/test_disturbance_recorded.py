@@ -1,0 +1,86 @@
+"""The NDO's estimate against the disturbance a real SITL injected (benchmarks/bench_disturbance.py's flights,
+recorded with our --tlog): ArduCopter SITL's SIM_TWIST_X/_Y/_Z = 3, 3, 1 rad/s², an angular acceleration put
+straight onto the body while `offboard run` (preset rates_ardupilot) held level.
+
+Three things, each from the recording alone:
+* the identified loop's residual (independent of the observer: ω̇ − (K·u(t − d) − ω)/τ from the recorded rates
+  and setpoints, with the τ, K, d the preset records) is the injected twist in the first 0.2 s — the model the
+  observer runs on is the vehicle's, and the twist is what the SITL says it is;
+* our observer's estimate (d̂, the service's DHAT_R/_P telemetry at 10 Hz) reaches most of the injected twist
+  within 0.3 s, with its sign;
+* then falls back within a second although the twist stays on: ArduCopter's rate-loop integrator takes the
+  torque over (its loop is the observer's plant), which is why the NDO's share of the rejection is the onset
+  (docs/disturbance.md).
+What this holds is the flight (the estimate as flown, and the preset's identified loop as the model of that
+vehicle): a change to the shipped preset's record that no longer explains the vehicle fails it; the code flown
+today is held by the sitl group and the benchmark, which regenerate flights like this one.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.replay.recorded import OURS, frames
+
+PRESET = Path(__file__).resolve().parents[2] / "params" / "rates_ardupilot.toml"
+TWIST = {"roll": ("SIM_TWIST_X", 0), "pitch": ("SIM_TWIST_Y", 1), "yaw": ("SIM_TWIST_Z", 2)}
+
+
+Recording = tuple[dict[str, float], float, np.ndarray, np.ndarray, np.ndarray, list[tuple[float, str, float]]]
+
+
+def read(name: str) -> Recording:
+    """(twist injected per parameter, onset on the autopilot's clock s, t s, rates rad/s, our rate setpoints,
+    our d̂ telemetry as (s since onset, name, rad/s²))."""
+    injected: dict[str, float] = {}
+    onset = None
+    att: dict[int, tuple[float, float, float, float]] = {}
+    sp: dict[int, tuple[float, float, float]] = {}
+    dhat: list[tuple[float, str, float]] = []
+    for m in frames(name):
+        kind, comp = m.get_type(), m.get_srcComponent()
+        if kind == "ATTITUDE" and comp == 1:
+            att[int(m.time_boot_ms)] = (m.rollspeed, m.pitchspeed, m.yawspeed, m._timestamp)
+        elif kind == "SET_ATTITUDE_TARGET" and comp == OURS and m.type_mask & 128:
+            sp.setdefault(int(m.time_boot_ms), (m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate))
+        elif kind == "PARAM_VALUE" and comp == 1 and m.param_id.startswith("SIM_TWIST_") and m.param_id not in injected:
+            if m.param_value != 0 and m.param_id != "SIM_TWIST_TIME":
+                injected[m.param_id] = float(m.param_value)
+                onset = m._timestamp if onset is None else onset
+        elif kind == "NAMED_VALUE_FLOAT" and comp == OURS and m.name.startswith("DHAT_"):
+            dhat.append((m._timestamp, m.name, float(m.value)))
+    assert onset is not None, "the recording holds no twist"
+    ts = sorted(t for t in att if t in sp)
+    t = np.array(ts) / 1000.0
+    rates = np.array([att[k][:3] for k in ts])
+    cmds = np.array([sp[k] for k in ts])
+    wall = np.array([att[k][3] for k in ts])
+    return injected, float(t[np.searchsorted(wall, onset)]), t, rates, cmds, [(w - onset, n, v) for w, n, v in dhat]
+
+
+def test_the_twist_is_the_loops_residual_and_the_observer_estimates_its_onset() -> None:
+    injected, onset, t, rates, cmds, dhat = read("ap_twist_ours")
+    ident = tomllib.loads(PRESET.read_text())["identification"]
+    assert injected == {"SIM_TWIST_X": 3.0, "SIM_TWIST_Y": 3.0, "SIM_TWIST_Z": 1.0}
+    for axis, (param, i) in TWIST.items():
+        tau, gain, delay = ident[axis]["tau_s"], ident[axis]["gain"], ident[axis]["delay_s"]
+        n = round(delay / 0.01)
+        u = np.concatenate([np.zeros(n), cmds[:-n, i]]) if n else cmds[:, i]
+        residual = np.gradient(rates[:, i], t) - (gain * u - rates[:, i]) / tau
+        before = residual[(t >= onset - 3.0) & (t < onset)].mean()
+        first = residual[(t >= onset) & (t < onset + 0.2)].mean()
+        assert abs(before) < 0.1, (axis, before)  # still air: the model explains the loop
+        assert first == pytest.approx(injected[param], rel=0.25), (axis, first)
+    for axis in ("roll", "pitch"):
+        param = TWIST[axis][0]
+        series = [(s, v) for s, name, v in dhat if name == "DHAT_" + axis[0].upper()]
+        before = [v for s, v in series if -3.0 <= s < 0.0]
+        onset_peak = max(v for s, v in series if 0.0 <= s < 0.3)
+        later = [v for s, v in series if 1.0 <= s < 3.0]
+        assert max(abs(v) for v in before) < 0.5  # the estimate's noise in still air
+        assert 0.6 * injected[param] <= onset_peak <= 1.3 * injected[param], (axis, onset_peak)
+        assert abs(float(np.mean(later))) < 0.2 * injected[param], (axis, later)  # the autopilot took it over
