@@ -467,6 +467,7 @@ class Autopilot:
                 yaw = delayed(self._yaw_sp_line, sp.rates[2], dt_inner, self.params["SIM_YAW_SP_LAG_S"])
                 self.rate_sp = (sp.rates[0], sp.rates[1], yaw)
             else:
+                self._yaw_sp_line.clear()  # a rates target after this one starts its own line
                 self.att_sp = sp.q
                 self.rate_sp = InnerLoops.attitude_to_rates(sp.q, self.euler, gains)
             if self.flavour.name == "ardupilot" and not int(self.params["GUID_OPTIONS"]) & AP_GUID_OPTIONS_THRUST:

@@ -134,6 +134,11 @@ def test_kill_9_leaves_the_vehicle_to_px4s_failsafe_and_no_setpoint_follows(
     time.sleep(3.0)
     t_kill, wall_kill = time.monotonic(), time.time()
     s.proc.send_signal(signal.SIGKILL)
+    st = v.recv("STATUSTEXT", 4.0, lambda m: "Failsafe activated" in m.text)
+    assert st is not None, "PX4's offboard-loss failsafe did not fire: a setpoint is still arriving"
+    assert 0.9 <= time.monotonic() - t_kill <= 2.0  # COM_OF_LOSS_T = 1 s after the last setpoint
+    hb = v.wait_mode("LOITER")
+    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
     # the flight record holds the flight up to the kill, less at most its one-second flush interval
     log = mavutil.mavlink_connection(str(tlog))
     try:
@@ -141,11 +146,6 @@ def test_kill_9_leaves_the_vehicle_to_px4s_failsafe_and_no_setpoint_follows(
     finally:
         log.close()
     assert stamps and wall_kill - stamps[-1] < 1.2, (len(stamps), wall_kill - stamps[-1] if stamps else None)
-    st = v.recv("STATUSTEXT", 4.0, lambda m: "Failsafe activated" in m.text)
-    assert st is not None, "PX4's offboard-loss failsafe did not fire: a setpoint is still arriving"
-    assert 0.9 <= time.monotonic() - t_kill <= 2.0  # COM_OF_LOSS_T = 1 s after the last setpoint
-    hb = v.wait_mode("LOITER")
-    assert hb.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
 
 
 def test_ardupilot_engage_guided_take_off_then_guided_nogps_and_brake_on_sigint(

@@ -107,7 +107,10 @@ def parameters_through_routing_with_mavproxy(services: Callable[..., Service], t
         ])
         got = [int(n) for n in re.findall(r"Received (\d+) parameters", out)]
         assert count in got, out[-3000:]
-        s.wait_for(r"parameter NDO_L = 0\.2 applied", 5)
+        try:
+            s.wait_for(r"parameter NDO_L = 0\.2 applied", 5)
+        except AssertionError as exc:
+            raise AssertionError(f"{exc}\n--- MAVProxy said ---\n{out[-3000:]}") from None
         assert re.search(r"NDO_L\s+0\.2", out), out[-2000:]
     finally:
         for _ in ground_station(name):  # land and disarm, on failure too (after MAVProxy let go of the port)
