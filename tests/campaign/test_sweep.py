@@ -48,6 +48,7 @@ def rows(out: Path) -> list[dict[str, Any]]:
     return t.to_pylist()  # type: ignore[no-any-return]
 
 
+@pytest.mark.long  # ~13 s: starts a Dask LocalCluster (kept out of the README's 5-minute command)
 def test_pool_and_dask_local_cluster_give_identical_rows(tmp_path: Path) -> None:
     cfg = tmp_path / "c.toml"
     cfg.write_text(NOISY.format(duration=3.0, n=2))
