@@ -75,9 +75,6 @@ class InnerLoops:
         self._prev_rate = None
         self._yaw_line.clear()
 
-    def _lagged_yaw(self, yaw_sp: float, dt: float, lag_s: float) -> float:
-        return delayed(self._yaw_line, yaw_sp, dt, lag_s)
-
     @staticmethod
     def attitude_to_rates(q_sp: Quat, euler: Vec3, gains: Gains, yaw_rate_ff: float = 0.0) -> Vec3:
         """Body-rate setpoint from the attitude error q_err = q⁻¹ ⊗ q_sp (shortest rotation)."""
@@ -109,7 +106,7 @@ class InnerLoops:
         alpha_b = [0.0, 0.0, 0.0]
         kp = gains.rate_p_axes
         ki = gains.rate_i_axes
-        sps = (rate_sp[0], rate_sp[1], self._lagged_yaw(rate_sp[2], dt, gains.yaw_lag_s))
+        sps = (rate_sp[0], rate_sp[1], delayed(self._yaw_line, rate_sp[2], dt, gains.yaw_lag_s))
         for a in range(3):
             sp = sps[a] if math.isfinite(sps[a]) else 0.0
             errs[a] = sp - omega[a]

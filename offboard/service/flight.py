@@ -313,8 +313,11 @@ class FlightLoop:
         if worst > env.divergence_error_rad:
             self._trip(f"diverged (attitude error {math.degrees(worst):.1f}° on a flown axis)")
         sines = self.reference.sines  # an axis asked to follow a sine has a periodic error of its own: not watched
-        w = (ax[0] and not any(sn.axis == 0 for sn in sines), ax[1] and not any(sn.axis == 1 for sn in sines),
-             ax[2] and not any(sn.axis == 2 for sn in sines)) if sines else ax
+        if sines:
+            on_sine = {sn.axis for sn in sines}
+            w = (ax[0] and 0 not in on_sine, ax[1] and 1 not in on_sine, ax[2] and 2 not in on_sine)
+        else:
+            w = ax
         osc = self.oscillation.update(now_s, (err[0] if w[0] else 0.0, err[1] if w[1] else 0.0,
                                               err[2] if w[2] else 0.0))
         if osc is not None:

@@ -124,9 +124,11 @@ def _describe(axis: int, f: LoopFit) -> str:
             f"VAF fit {f.vaf_fit:.3f}, check {f.vaf_check:.3f} ({f.samples} samples)")
 
 
-def _unidentified_delay(base: ParamSet, fits: dict[int, LoopFit], axis: int) -> float:
-    """An axis not identified: the longest delay measured on the others (the link's and the estimator's share
-    of it is every axis'), else the base file's."""
+def _axis_delay(base: ParamSet, fits: dict[int, LoopFit], axis: int) -> float:
+    """The axis' identified delay; for an axis not identified, the longest delay measured on the others (the
+    link's and the estimator's share of it is every axis'), else the base file's."""
+    if axis in fits:
+        return fits[axis].delay_s
     return max((f.delay_s for f in fits.values()), default=base.inner_loop.delays_s[axis])
 
 
@@ -136,7 +138,7 @@ def _loop(output: str, fits: dict[int, LoopFit], base: ParamSet, axis: int) -> A
     inner = base.inner_loop
     fit = fits.get(axis)
     if fit is None:
-        return AxisLoop(output, _unidentified_delay(base, fits, axis), tau_s=inner.tau_s[axis],  # type: ignore[arg-type]
+        return AxisLoop(output, _axis_delay(base, fits, axis), tau_s=inner.tau_s[axis],  # type: ignore[arg-type]
                         omega_n_rad_s=inner.omega_n_rad_s[axis], zeta=inner.zeta[axis])
     return AxisLoop(output, fit.delay_s, fit.gain, tau_s=fit.tau_s, omega_n_rad_s=fit.omega_n_rad_s,  # type: ignore[arg-type]
                     zeta=fit.zeta, residual=0.0 if math.isnan(fit.residual_rms) else fit.residual_rms)
@@ -181,9 +183,8 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
         for axis, f in fits.items():  # axes not identified keep the base design's values
             wn[axis], zeta[axis] = round(f.omega_n_rad_s, 4), round(f.zeta, 4)
         inner["omega_n_rad_s"], inner["zeta"] = wn, zeta
-    tilt_delay = max(fits[a].delay_s if a in fits else _unidentified_delay(base, fits, a) for a in (0, 1))
-    inner["delay_s"] = round(tilt_delay, 4)  # the predictor's, roll and pitch: the longer of the two
-    inner["yaw_delay_s"] = round(fits[2].delay_s if 2 in fits else _unidentified_delay(base, fits, 2), 4)
+    inner["delay_s"] = round(max(_axis_delay(base, fits, 0), _axis_delay(base, fits, 1)), 4)  # the longer one
+    inner["yaw_delay_s"] = round(_axis_delay(base, fits, 2), 4)
     raw["inner_loop"] = inner
     design: dict[str, Any] = {"ts_s": base.design_spec.ts_s}
     for name, c in choices.items():
