@@ -30,7 +30,6 @@ import json
 import platform
 import re
 import signal
-import struct
 import subprocess
 import sys
 import threading
@@ -40,9 +39,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pymavlink import mavutil
 
-M = mavutil.mavlink
+from offboard.link.ground_station import GroundStation
+
 LAWS = {
     "ours": [],
     "ours-no-ndo": ["--no-ndo"],
@@ -58,73 +57,10 @@ class Disturbance:
     clear: dict[str, float]  # set after the hold, in this order
 
 
-class Gcs:
-    """A ground station on the SITL's GCS link (heartbeat 1 Hz, ATTITUDE 50 Hz)."""
-
-    def __init__(self, url: str, autopilot: str) -> None:
-        self.autopilot = autopilot
-        self.m = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="ardupilotmega")
-        self._stop = threading.Event()
-        threading.Thread(target=self._beat, daemon=True).start()
-        hb = self.m.wait_heartbeat(timeout=30)
-        if hb is None:
-            raise SystemExit(f"no HEARTBEAT on {url}")
-        self.sysid = hb.get_srcSystem()
-        self.m.mav.command_long_send(self.sysid, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 30, 20000, 0, 0, 0, 0, 0)
-
-    def _beat(self) -> None:
-        while not self._stop.is_set():
-            self.m.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            time.sleep(1.0)
-
-    def close(self) -> None:
-        self._stop.set()
-        self.m.close()
-
-    def param(self, name: str, value: float | None = None, is_int: bool = False) -> float:
-        """Set (or with ``value`` None read) an autopilot parameter; its value as confirmed."""
-        for _ in range(10):
-            if value is None:
-                self.m.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
-            else:
-                ptype, wire = M.MAV_PARAM_TYPE_REAL32, float(value)
-                if is_int and self.autopilot == "px4":  # PX4: integers byte-wise
-                    ptype, wire = M.MAV_PARAM_TYPE_INT32, struct.unpack("<f", struct.pack("<i", int(value)))[0]
-                elif is_int:
-                    ptype = M.MAV_PARAM_TYPE_INT32
-                self.m.mav.param_set_send(self.sysid, 1, name.encode(), wire, ptype)
-            deadline = time.monotonic() + 1.0
-            while time.monotonic() < deadline:
-                p = self.m.recv_match(type="PARAM_VALUE", blocking=True, timeout=0.5)
-                if p is not None and p.param_id == name:
-                    if p.param_type == M.MAV_PARAM_TYPE_INT32 and self.autopilot == "px4":
-                        return float(struct.unpack("<i", struct.pack("<f", p.param_value))[0])
-                    return float(p.param_value)
-        raise SystemExit(f"no PARAM_VALUE for {name}")
-
-    def drain(self) -> None:
-        while self.m.recv_match(blocking=False) is not None:
-            pass
-
-    def attitude(self, seconds: float) -> np.ndarray:
-        """(t, roll, pitch, yaw) rad, ``seconds`` of the autopilot's ATTITUDE on its own clock (time_boot_ms: a
-        SITL slower than real time on a loaded machine — PX4 SIH at 0.7-0.9x on 2026-12-21 — is held as long in
-        simulated seconds; at most three times that in wall time)."""
-        rows: list[tuple[float, float, float, float]] = []
-        deadline = time.monotonic() + 3.0 * seconds
-        while (left := deadline - time.monotonic()) > 0:
-            a = self.m.recv_match(type="ATTITUDE", blocking=True, timeout=min(left, 1.0))
-            if a is not None and a.get_srcComponent() == 1:
-                rows.append((a.time_boot_ms / 1000.0, a.roll, a.pitch, a.yaw))
-                if rows[-1][0] - rows[0][0] >= seconds:
-                    break
-        return np.array(rows)
-
-
-def disturbances(g: Gcs) -> list[Disturbance]:
+def disturbances(g: GroundStation) -> list[Disturbance]:
     """Still air and the SITL's torque disturbances, from its current (default) values."""
     still = Disturbance("still", {}, {})
-    if g.autopilot == "px4":
+    if g.flavour == "px4":
         ct = g.param("CA_ROTOR0_CT")
         km = g.param("CA_ROTOR0_KM")
         px = {f"CA_ROTOR{i}_PX": g.param(f"CA_ROTOR{i}_PX") for i in range(4)}
@@ -142,9 +78,6 @@ def disturbances(g: Gcs) -> list[Disturbance]:
                               "SIM_TWIST_TIME": 600000},
                     {"SIM_TWIST_X": 0.0, "SIM_TWIST_Y": 0.0, "SIM_TWIST_Z": 0.0}),
     ]
-
-
-INT_PARAMS = {"SIM_ENGINE_FAIL", "SIM_TWIST_TIME"}
 
 
 class Service:
@@ -205,7 +138,8 @@ def metrics(att: np.ndarray, heading: float) -> dict[str, float]:
     return out
 
 
-def fly(g: Gcs, args: argparse.Namespace, law: str, dist: Disturbance, first: bool, out: Path) -> dict[str, Any]:
+def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance, first: bool,
+        out: Path) -> dict[str, Any]:
     tag = f"{dist.name}-{law}"
     cmd = ["--connect", args.connect, "--engage", "--configure", "--tlog", str(out / f"{tag}.tlog"),
            "--status-interval", "2", *LAWS[law]]
@@ -224,13 +158,13 @@ def fly(g: Gcs, args: argparse.Namespace, law: str, dist: Disturbance, first: bo
         heading_rows = g.attitude(0.5)
         heading = float(np.unwrap(heading_rows[:, 3]).mean()) if len(heading_rows) else 0.0
         for k, v in dist.params.items():
-            g.param(k, v, is_int=k in INT_PARAMS)
+            g.param(k, v)
         g.drain()
         wall0 = time.monotonic()
         att = g.attitude(args.hold_s)
         wall = time.monotonic() - wall0
         for k, v in dist.clear.items():
-            g.param(k, v, is_int=k in INT_PARAMS)
+            g.param(k, v)
         row |= metrics(att, heading) if len(att) else {"error": "no ATTITUDE"}
         row["samples"] = len(att)
         row["sitl_speed"] = round(float(att[-1, 0] - att[0, 0]) / wall, 3) if len(att) > 1 and wall > 0 else None
@@ -291,7 +225,9 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path("bench-out/disturbance"))
     args = ap.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    g = Gcs(args.gcs, args.autopilot)
+    g = GroundStation(args.gcs)
+    if g.flavour != args.autopilot:
+        raise SystemExit(f"{args.gcs} is a {g.flavour} autopilot, not {args.autopilot}")
     rows: list[dict[str, Any]] = []
     try:
         dists = disturbances(g)

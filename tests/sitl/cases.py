@@ -13,7 +13,7 @@ from pymavlink import mavutil
 
 from tests.service.conftest import Service
 from tests.sitl.conftest import Gcs, ground_station, sitl
-from tests.sitl.flights import airborne, fly_steps, judge, mavproxy, never_diverged, set_autopilot_param
+from tests.sitl.flights import airborne, fly_steps, judge, mavproxy, never_diverged
 
 M = mavutil.mavlink
 DEFAULTS = {"px4": {"COM_OBL_RC_ACT": 0, "COM_RCL_EXCEPT": 0}, "ardupilot": {"GUID_TIMEOUT": 3.0}}
@@ -33,7 +33,7 @@ def judged(s: Service, msgs: list[object], what: str) -> None:
 def handshake_and_configuration_check(gcs: Gcs, services: Callable[..., Service]) -> None:
     """The autopilot's defaults are refused, naming the parameters; --configure sets them and it attaches."""
     for name, value in DEFAULTS[gcs.sitl.name].items():
-        set_autopilot_param(gcs, name, value)
+        assert gcs.param(name, value) == value, name  # in the type the autopilot reports for it
     s = services("--connect", gcs.sitl.url)
     assert s.wait(60) == 6, s.output
     for name in DEFAULTS[gcs.sitl.name]:

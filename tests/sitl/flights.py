@@ -104,24 +104,6 @@ def deg(x: float) -> float:
     return math.degrees(x)
 
 
-def set_autopilot_param(gcs: Gcs, name: str, value: float) -> None:
-    """Through the ground station's link, in the autopilot's own encoding (PX4 integers byte-wise)."""
-    import struct
-
-    from pymavlink import mavutil
-
-    M = mavutil.mavlink
-    ptype, wire = M.MAV_PARAM_TYPE_REAL32, float(value)
-    if gcs.sitl.name == "px4" and name != "COM_OF_LOSS_T":
-        ptype, wire = M.MAV_PARAM_TYPE_INT32, struct.unpack("<f", struct.pack("<i", int(value)))[0]
-    for _ in range(5):
-        gcs.m.mav.param_set_send(gcs.sysid, 1, name.encode(), wire, ptype)
-        p = gcs.m.recv_match(type="PARAM_VALUE", blocking=True, timeout=1.0)
-        if p is not None and p.param_id == name:
-            return
-    raise AssertionError(f"no PARAM_VALUE for {name}")
-
-
 def mavproxy(gcs_url: str, workdir: Path, commands: list[tuple[str, float]]) -> str:
     """MAVProxy headless on the autopilot's GCS link, typing ``commands`` (each then waiting its seconds)."""
     from tests.sim_bridge.conftest import run_mavproxy
