@@ -21,6 +21,7 @@ BUILD_LEFTOVERS = shutil.ignore_patterns("build", "dist", "*.egg-info", ".git", 
 
 
 @pytest.mark.long
+@pytest.mark.offline
 def test_the_wheel_ships_the_presets_and_runs_from_anywhere(tmp_path: Path) -> None:
     wheels = tmp_path / "wheels"
     src = tmp_path / "src"

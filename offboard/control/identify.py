@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import optimize, signal
+from scipy import linalg, optimize, signal
 
 from offboard.control.errors import ParameterError
 
@@ -75,9 +75,21 @@ def _response(params: FloatArray, order: int, delay_steps: int, u_grid: FloatArr
         tau, k = params
         a = math.exp(-GRID_S / tau)
         return np.asarray(signal.lfilter([0.0, k * (1.0 - a)], [1.0, -a], u_late), dtype=np.float64)
-    wn, zeta, k = params
-    num, den, _ = signal.cont2discrete(([k * wn * wn], [1.0, 2.0 * zeta * wn, wn * wn]), GRID_S, method="zoh")
-    return np.asarray(signal.lfilter(np.ravel(num), den, u_late), dtype=np.float64)
+    num, den = _second_order_zoh(*params)
+    return np.asarray(signal.lfilter(num, den, u_late), dtype=np.float64)
+
+
+def _second_order_zoh(wn: float, zeta: float, k: float) -> tuple[FloatArray, FloatArray]:
+    """k·ω_n²/(s² + 2ζω_n s + ω_n²) held over GRID_S, as a z-transfer function: what scipy's
+    ``cont2discrete(..., method="zoh")`` gives (a test holds it to that), written out for the 2×2 state
+    x = (y, ẏ) — the fit evaluates it thousands of times, and cont2discrete's generality cost half its time.
+    With Φ = e^{A·h} and Γ = ∫₀ʰ e^{A·s} ds·B: G(z) = (Γ₁ z + Φ₁₂Γ₂ − Φ₂₂Γ₁)/(z² − tr Φ·z + det Φ)."""
+    a = np.array([[0.0, 1.0, 0.0], [-wn * wn, -2.0 * zeta * wn, k * wn * wn], [0.0, 0.0, 0.0]])
+    m = linalg.expm(a * GRID_S)  # [[Φ, Γ], [0, 1]]
+    p11, p12, p21, p22, g1, g2 = m[0, 0], m[0, 1], m[1, 0], m[1, 1], m[0, 2], m[1, 2]
+    num = np.array([0.0, g1, p12 * g2 - p22 * g1])
+    den = np.array([1.0, -(p11 + p22), p11 * p22 - p12 * p21])
+    return num, den
 
 
 def _fit_output_error(

@@ -49,6 +49,7 @@ def rows(out: Path) -> list[dict[str, Any]]:
 
 
 @pytest.mark.long  # ~13 s: starts a Dask LocalCluster (kept out of the README's 5-minute command)
+@pytest.mark.offline
 def test_pool_and_dask_local_cluster_give_identical_rows(tmp_path: Path) -> None:
     cfg = tmp_path / "c.toml"
     cfg.write_text(NOISY.format(duration=3.0, n=2))
@@ -99,6 +100,7 @@ def reference(tmp_path: Path) -> tuple[Path, list[dict[str, Any]]]:
 
 
 @pytest.mark.long
+@pytest.mark.offline
 def test_a_killed_campaign_resumes_from_disk_to_the_same_result(
     tmp_path: Path, reference: tuple[Path, list[dict[str, Any]]]
 ) -> None:
@@ -123,6 +125,7 @@ def test_a_killed_campaign_resumes_from_disk_to_the_same_result(
 
 
 @pytest.mark.long
+@pytest.mark.offline
 def test_a_killed_worker_costs_no_run(tmp_path: Path, reference: tuple[Path, list[dict[str, Any]]]) -> None:
     cfg, expected = reference
     out = tmp_path / "worker"

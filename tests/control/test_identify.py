@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import signal
 
-from offboard.control.identify import fit_first_order, fit_second_order
+from offboard.control.identify import GRID_S, _second_order_zoh, fit_first_order, fit_second_order
 
 FINE = 0.0005
 
@@ -60,6 +60,7 @@ def test_first_order_plus_delay_is_recovered(tau: float, gain: float, delay: flo
 
 
 @pytest.mark.long
+@pytest.mark.offline
 @pytest.mark.parametrize(("wn", "zeta", "delay"), [(11.0, 0.9, 0.0), (8.0, 0.6, 0.02), (15.0, 1.2, 0.01)])
 def test_second_order_plus_delay_is_recovered(wn: float, zeta: float, delay: float) -> None:
     rng = np.random.default_rng(3)
@@ -88,3 +89,13 @@ def test_pure_noise_is_not_a_model() -> None:
     fit = fit_first_order(t, u, y, split_s=5.0)
     assert not fit.acceptable(0.5)
     assert math.isfinite(fit.vaf_check)
+
+
+@settings(max_examples=40, deadline=None)
+@given(wn=st.floats(0.5, 200.0), zeta=st.floats(0.05, 5.0), k=st.floats(0.05, 20.0))
+def test_the_second_order_zoh_is_scipys(wn: float, zeta: float, k: float) -> None:
+    """The fit's written-out ZOH discretization (run thousands of times per fit) is scipy's cont2discrete."""
+    num, den, _ = signal.cont2discrete(([k * wn * wn], [1.0, 2.0 * zeta * wn, wn * wn]), GRID_S, method="zoh")
+    ours_num, ours_den = _second_order_zoh(wn, zeta, k)
+    np.testing.assert_allclose(ours_den, den, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(ours_num, np.ravel(num), rtol=1e-7, atol=1e-12 * k)

@@ -37,6 +37,7 @@ def test_offset_free_step_tracking_with_80_percent_knowledge(params: str) -> Non
 
 
 @pytest.mark.long
+@pytest.mark.offline
 def test_halving_the_integration_step_changes_the_metrics_by_less_than_one_percent() -> None:
     """RK4 with the shipped steps per 1 ms sample against twice as many: the metrics agree within 1 %."""
     for params in ("paper", "flyable"):

@@ -81,6 +81,7 @@ def test_unsupported_scenarios_exit_2(args: list[str], message: str) -> None:
 
 
 @pytest.mark.long
+@pytest.mark.offline
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_rates_output_flies_through_the_autopilots_rate_loop(flavour: str) -> None:
     """The mode real autopilots take: body-rate setpoints (SET_ATTITUDE_TARGET mask 128) into the emulated
@@ -96,6 +97,7 @@ def test_rates_output_flies_through_the_autopilots_rate_loop(flavour: str) -> No
 
 
 @pytest.mark.long
+@pytest.mark.offline
 def test_attitude_output_flies_through_the_autopilots_attitude_loop() -> None:
     """Quaternion setpoints (mask 7) into the emulated attitude P + rate PI loops, modelled as second order."""
     rep = report_of(loopback("--params", "flyable", "--ts", "0.01", "--output", "attitude", "--flavour", "ardupilot"))

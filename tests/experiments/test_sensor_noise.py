@@ -64,9 +64,12 @@ def test_simulate_takes_noise_from_the_command_line() -> None:
     assert sensor == {"noise_att_deg": 0.1, "noise_rate_deg_s": 2.0, "delay_s": 0.02, "seed": 5}
 
 
-@pytest.mark.parametrize(("preset", "output"), [pytest.param("rates_250hz", "rates", marks=pytest.mark.long),
+LONG_OFFLINE = [pytest.mark.long, pytest.mark.offline]
+
+
+@pytest.mark.parametrize(("preset", "output"), [pytest.param("rates_250hz", "rates", marks=LONG_OFFLINE),
                                                ("rates_50hz", "rates"),
-                                               pytest.param("attitude_250hz", "attitude", marks=pytest.mark.long)])
+                                               pytest.param("attitude_250hz", "attitude", marks=LONG_OFFLINE)])
 def test_the_link_presets_observer_is_never_worse_than_none_with_realistic_noise(preset: str, output: str) -> None:
     """0.1° attitude and 2°/s gyro noise (1 sigma), the paper's schedule as 10 N on the channels, in loopback
     through the bundled autopilot's loop at the preset's own rate (with the preset's attitude filter, D14)."""

@@ -17,6 +17,7 @@ from tests.replay.recorded import refit_identification
 
 
 @pytest.mark.long  # ~20 s each: the ladder's margin checks, then `offboard design`'s
+@pytest.mark.offline
 @pytest.mark.parametrize(("name", "flavour"), [("px4_identify", "px4"), ("ap_identify", "ardupilot")])
 def test_the_recorded_loops_get_a_design_each_with_margin_and_yaw_its_own(name: str, flavour: str,
                                                                         tmp_path: Path) -> None:
