@@ -98,10 +98,15 @@ def parameters_through_routing_with_mavproxy(services: Callable[..., Service], t
     s = services("--connect", s_info.url, "--configure")  # attached, on the ground: routing, not flight, is tested
     try:
         count = int(s.wait_for(r"parameter server: (\d+) parameters").group(1))
+        sysid = s.wait_for(r"autopilot found: system (\d+)").group(1)
         out = mavproxy(s_info.gcs_url, tmp_path, [
             # MAVProxy sets only a name it holds: on a loaded machine (2026-12-21: 15-40 % CPU steal) the list
-            # through PX4's forwarding took longer than 8 s once, so NDO_L is fetched by name before the set
-            ("set target_component 191", 0.5), ("param fetch", 10.0), ("param fetch NDO_L", 2.0),
+            # through PX4's forwarding took longer than 8 s once, so NDO_L is fetched by name before the set.
+            # target_system first: while it is 0, MAVProxy's first autopilot HEARTBEAT sets target_system and
+            # target_component to the autopilot's (mavproxy_link.py), undoing a "set target_component 191" typed
+            # before it (our service's HEARTBEAT can be the first MAVProxy sees): the flake of 2026-12-21 and -22
+            (f"set target_system {sysid}", 0.2), ("set target_component 191", 0.5), ("param fetch", 10.0),
+            ("param fetch NDO_L", 2.0),
             ("param set NDO_L 0.2", 3.0),
             ("param show NDO_L", 1.0), ("set target_component 1", 0.5),
         ])
