@@ -12,13 +12,15 @@ poles the paper leaves to the designer (closed loop, model A(z), NDO) for what w
   – the loop's τ (or 1/ω_n) 30 % faster and 40 % slower than identified;
   – the identified gain K (rates: the model carries it; ArduCopter's yaw answered 1.5–1.8×) and K = 1.
 * The NDO's pole is capped by the noise the fit left: the observer turns a rate residual σ_r (rad/s) into a
-  command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r ∈ (5, 4, 3, 2, 1,
-  0.5, 0.2, 0.1, 0.05, 0.02) whose predicted command noise is at most σ_r itself is taken (the observer may
-  add at most the noise the command already carries; r = 0.02 otherwise). PX4 SIH showed why (2026-12-21):
-  yaw's τ is 42 samples, and with r = 5 the observer made its hover 4× noisier than without it (yaw RMS 0.11°
-  against 0.03°); with r = 0.5 (the ladder's floor until 2026-12-21; predicted 3.6 σ_r, measured: the yaw-rate
-  command's noise 2.0 against 1.34 °/s without) still 2× (yaw RMS 0.21° against 0.11°). A slow loop with a
-  noisy fit gets an observer that only follows slow disturbances: on PX4's yaw rates loop −0.06 rad/s.
+  command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r in [0.02, 5] whose
+  predicted command noise is at most σ_r itself is taken (the observer may add at most the noise the command
+  already carries): the bound solved for L (:func:`ndo_ratio`). PX4 SIH showed why (2026-12-21): yaw's τ is
+  42 samples, and with r = 5 the observer made its hover 4× noisier than without it (yaw RMS 0.11° against
+  0.03°); with r = 0.5 (predicted 3.6 σ_r; measured: the yaw-rate command's noise 2.0 against 1.34 °/s
+  without) still 2× (yaw RMS 0.21° against 0.11°). A slow loop with a noisy fit gets an observer that only
+  follows slow disturbances. Until 2026-12-22 r was the next value below the bound on a grid (5, 4, 3, 2, 1,
+  0.5, 0.2, …): PX4 SIH's roll loop got 0.2 where the bound allows 0.48 — the grid, not the rule, decided
+  (docs/disturbance.md has the flights that show what it cost).
 * and, on the identified loop itself (τ, K, the predicted delay), the return from an offset overshoots at most
   15 points more than the same design does on its ideal loop (no delay, K = 1; the matched design's own is
   ~24 %), NDO on and off: a stable loop can still ring, and this keeps the damping the design was stated with.
@@ -40,10 +42,20 @@ from offboard.control.errors import ControlError, DesignError
 from offboard.control.margins import Source, axis_overshoot, axis_return_from_offset
 from offboard.control.model import AttitudeLoopModel, PlantModel, RateLoopModel, Vec3
 
-__all__ = ["LADDER_RAD_S", "NDO_RATIOS", "AxisLoop", "Choice", "candidate_spec", "choose_axis", "combine", "slower"]
+__all__ = [
+    "LADDER_RAD_S",
+    "NDO_RATIO_RANGE",
+    "AxisLoop",
+    "Choice",
+    "candidate_spec",
+    "choose_axis",
+    "combine",
+    "ndo_ratio",
+    "slower",
+]
 
 LADDER_RAD_S = (16.0, 12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 1.5, 1.2, 1.0, 0.8, 0.6, 0.5)
-NDO_RATIOS = (5.0, 4.0, 3.0, 2.0, 1.0, 0.5, 0.2, 0.1, 0.05, 0.02)
+NDO_RATIO_RANGE = (0.02, 5.0)  # the NDO pole is r·ω with r in this range
 TAU_SPREAD = (0.7, 1.0, 1.4)
 DELAY_MARGIN_FRACTION = 0.5
 NOISE_RATIO = 1.0
@@ -145,6 +157,24 @@ def _noise(loop: AxisLoop, ratio: float, omega: float, ts_s: float) -> float:
     return loop.residual * (loop.time_constant_s / ts_s) * math.sqrt(gain / (2.0 - gain))
 
 
+def ndo_ratio(loop: AxisLoop, omega: float, ts_s: float) -> float:
+    """The fastest NDO ratio r (pole −r·ω) whose predicted command noise is at most NOISE_RATIO·σ_r (module
+    docstring): (τ/T)·√(L/(2−L)) ≤ NOISE_RATIO ⇔ L ≤ 2q²/(1 + q²), q = NOISE_RATIO·T/τ; r = −ln(1 − L)/(ωT),
+    rounded down to two significant figures, within :data:`NDO_RATIO_RANGE`."""
+    lo, hi = NDO_RATIO_RANGE
+    q = NOISE_RATIO * ts_s / loop.time_constant_s
+    l_max = 2.0 * q * q / (1.0 + q * q)
+    if loop.residual <= 0.0 or l_max >= 1.0:
+        return hi
+    r = -math.log1p(-l_max) / (omega * ts_s)
+    if r >= hi:
+        return hi
+    if r <= lo:
+        return lo
+    scale = 10.0 ** (math.floor(math.log10(r)) - 1)
+    return max(lo, math.floor(r / scale + 1e-9) * scale)
+
+
 def _plant(loop: AxisLoop, ts_s: float, scale: float, gain: float) -> PlantModel:
     """The loop the commands drive in a check: time constant × ``scale``, answering ``gain`` × the command."""
     if loop.output == "rates":
@@ -196,8 +226,7 @@ def choose_axis(loop: AxisLoop, base: DesignSpec, ts_s: float,
     extra = max(2, math.ceil(DELAY_MARGIN_FRACTION * predicted))
     rejected: list[str] = []
     for omega in ladder:
-        ratios = [r for r in NDO_RATIOS if _noise(loop, r, omega, ts_s) <= NOISE_RATIO * loop.residual]
-        ratio = ratios[0] if ratios else NDO_RATIOS[-1]
+        ratio = ndo_ratio(loop, omega, ts_s)
         try:
             design = design_controller(candidate_spec(base, omega, ratio, ts_s))
         except ControlError as exc:

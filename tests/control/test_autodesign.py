@@ -1,0 +1,51 @@
+"""identify's NDO ratio (D17): the fastest whose predicted command noise stays within the fit's residual, the
+prediction's filter factor checked against the observer itself run on white noise."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from offboard.control.autodesign import NDO_RATIO_RANGE, NOISE_RATIO, AxisLoop, _noise, ndo_ratio
+from offboard.control.ndo import DisturbanceObserver
+
+
+@settings(max_examples=200, deadline=None)
+@given(tau=st.floats(0.005, 2.0), omega=st.floats(0.5, 16.0), residual=st.floats(1e-4, 0.1),
+       ts=st.sampled_from([0.004, 0.01, 0.02]))
+def test_the_ratio_is_the_fastest_within_the_noise_bound(tau: float, omega: float, residual: float,
+                                                         ts: float) -> None:
+    loop = AxisLoop("rates", 0.03, tau_s=tau, residual=residual)
+    r = ndo_ratio(loop, omega, ts)
+    lo, hi = NDO_RATIO_RANGE
+    assert lo <= r <= hi
+    bound = NOISE_RATIO * residual
+    if r > lo:
+        assert _noise(loop, r, omega, ts) <= bound * (1 + 1e-9)
+    if r < hi:  # two significant figures: one step of the last digit faster is over the bound
+        step = 10.0 ** (math.floor(math.log10(r)) - 1)
+        assert r == lo or _noise(loop, r + step, omega, ts) > bound
+
+
+def test_px4_sih_roll_gets_the_ratio_its_bound_allows() -> None:
+    """The identified PX4 SIH roll loop (tau 58.6 ms, 100 Hz) at the ladder's -12 rad/s: 0.48, where the old
+    grid gave 0.2."""
+    loop = AxisLoop("rates", 0.036, 1.0987, tau_s=0.05859, residual=0.0104)
+    assert ndo_ratio(loop, 12.0, 0.01) == 0.48
+
+
+def test_the_noise_prediction_is_what_the_observer_does_to_white_noise() -> None:
+    """std(d̂)/σ of the observer (eq. 14) fed white residuals is √(L/(2−L)), the factor the rule uses."""
+    rng = np.random.default_rng(1)
+    for gain in (0.01, 0.06, 0.3):
+        ndo = DisturbanceObserver(gain)
+        ndo.record((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0))
+        est = []
+        for n in rng.normal(0.0, 1.0, 60000):
+            est.append(ndo.update((n, 0.0, 0.0))[0])
+            ndo.record((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0))
+        measured = float(np.std(est[2000:]))
+        assert abs(measured / math.sqrt(gain / (2.0 - gain)) - 1.0) < 0.05, (gain, measured)
