@@ -12,6 +12,20 @@ from the integrated rate than from the next estimate, so
 
 passes the estimate below 1/τ_f and the integrated rate above it: no lag for a correct rate, white
 angle noise scaled by √((1−a)/(1+a)). ``τ_f = 0`` (the paper presets) passes the measurement through.
+
+Rate bias (2026-12-22): a reported rate with a constant bias b makes that filter sit τ_f·b away from the
+estimate — ArduCopter SITL reports −0.012 to −0.019 °/s in a steady hover, and with τ_f = 0.5 s our hold was
+off level by 0.006–0.009° on each axis, to the fourth decimal −τ_f × the mean reported rate (the bench's
+tlogs), while the P loop, which reads the angle alone, held 0.0000°: that offset was most of the "still-air
+noise" of our law there. So the filter also estimates the bias, the second-order complementary filter of
+attitude estimation (the integral term of Mahony's filter):
+
+    Ξ_p(k) = Ξ_f(k−1) + T·((Ξ̇(k−1) + Ξ̇(k))/2 − b̂(k−1)),   e = wrap(Ξ(k) − Ξ_p(k))
+    Ξ_f(k) = Ξ_p(k) + (1 − a)·e,                          b̂(k) = b̂(k−1) − T·e/(τ_f·τ_b)
+
+whose error obeys s² + s/τ_f + 1/(τ_f·τ_b) = 0: real poles near −1/τ_f and −1/τ_b for τ_b = 8·τ_f (the
+bias is learnt over a few τ_b, slowly enough that a manoeuvre's passing mismatch barely moves it); |b̂| ≤
+0.02 rad/s. The law takes the rate less b̂ too (:meth:`AttitudeFilter.unbiased`).
 """
 
 from __future__ import annotations
@@ -21,9 +35,11 @@ import math
 from offboard.control.errors import ParameterError
 from offboard.control.model import Vec3
 
-__all__ = ["AttitudeFilter"]
+__all__ = ["BIAS_LIMIT_RAD_S", "BIAS_TIME_FACTOR", "AttitudeFilter"]
 
 _TWO_PI = 2.0 * math.pi
+BIAS_TIME_FACTOR = 8.0  # τ_b = 8·τ_f (module docstring)
+BIAS_LIMIT_RAD_S = 0.02
 
 
 def _wrap(x: float) -> float:
@@ -33,7 +49,7 @@ def _wrap(x: float) -> float:
 class AttitudeFilter:
     """Three-axis complementary filter with time constant ``tau_s`` at sampling time ``ts_s``."""
 
-    __slots__ = ("_a", "_angle", "_rate", "_tau", "_ts")
+    __slots__ = ("_a", "_angle", "_bias", "_kb", "_rate", "_tau", "_ts")
 
     def __init__(self, tau_s: float, ts_s: float) -> None:
         if isinstance(tau_s, bool) or not (math.isfinite(tau_s) and tau_s >= 0):
@@ -46,8 +62,10 @@ class AttitudeFilter:
         self._tau = float(tau_s)
         self._ts = ts_s
         self._a = math.exp(-ts_s / tau_s) if tau_s > 0 else 0.0
+        self._kb = ts_s / (tau_s * BIAS_TIME_FACTOR * tau_s) if tau_s > 0 else 0.0
         self._angle: Vec3 | None = None
         self._rate: Vec3 = (0.0, 0.0, 0.0)
+        self._bias: list[float] = [0.0, 0.0, 0.0]
 
     @property
     def tau_s(self) -> float:
@@ -57,14 +75,26 @@ class AttitudeFilter:
     def enabled(self) -> bool:
         return self._a > 0.0
 
+    @property
+    def rate_bias(self) -> Vec3:
+        """b̂, the reported rates' estimated bias (rad/s; 0 when off)."""
+        b = self._bias
+        return (b[0], b[1], b[2])
+
+    def unbiased(self, rate: Vec3) -> Vec3:
+        """The measured rates less the estimated bias."""
+        b = self._bias
+        return (rate[0] - b[0], rate[1] - b[1], rate[2] - b[2])
+
     def reset(self) -> None:
-        """Forget the state: the next measurement is taken as it is."""
+        """Forget the angle: the next measurement is taken as it is (the rate bias, the sensor's, is kept)."""
         self._angle = None
 
     def take_state(self, other: AttitudeFilter) -> None:
-        """Continue from ``other``'s filtered angle (a retune; the time constant may differ)."""
+        """Continue from ``other``'s filtered angle and bias (a retune; the time constant may differ)."""
         self._angle = other._angle if self._a else None
         self._rate = other._rate
+        self._bias = list(other._bias) if self._a else [0.0, 0.0, 0.0]
 
     def update(self, angle: Vec3, rate: Vec3) -> Vec3:
         """The filtered angles for this sample's measured angles and Euler rates.
@@ -80,12 +110,15 @@ class AttitudeFilter:
         if prev is None:
             out = angle
         else:
-            h = 0.5 * self._ts
-            w0, k = self._rate, 1.0 - self._a
+            ts = self._ts
+            h = 0.5 * ts
+            w0, k, kb, b = self._rate, 1.0 - self._a, self._kb, self._bias
             out_l = [0.0, 0.0, 0.0]
             for i in range(3):
-                pred = prev[i] + h * (w0[i] + rate[i])
-                out_l[i] = _wrap(pred + k * _wrap(angle[i] - pred))
+                pred = prev[i] + h * (w0[i] + rate[i]) - ts * b[i]
+                e = _wrap(angle[i] - pred)
+                out_l[i] = _wrap(pred + k * e)
+                b[i] = min(BIAS_LIMIT_RAD_S, max(-BIAS_LIMIT_RAD_S, b[i] - kb * e))
             out = (out_l[0], out_l[1], out_l[2])
         self._angle = out
         self._rate = rate

@@ -293,6 +293,7 @@ class AttitudeController:
         ts = self._ts
         rate = meas.euler_rate_rad_s
         ang = self._filter.update(meas.euler_rad, rate)
+        rate = self._filter.unbiased(rate)  # the reported rates' bias, as the filter estimates it (0 when off)
         # x1 = Ξ(k), relative to the reference on the circle so yaw never jumps by 2π.
         x1 = (
             reference_rad[0] + ((ang[0] - reference_rad[0] + math.pi) % _TWO_PI - math.pi),

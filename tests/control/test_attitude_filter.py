@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import linalg
 
-from offboard.control.attitude_filter import AttitudeFilter
+from offboard.control.attitude_filter import BIAS_TIME_FACTOR, AttitudeFilter
 from offboard.control.errors import ParameterError
 
 
@@ -40,17 +41,31 @@ def test_clean_signals_pass_unchanged_within_the_trapezoid_error_bound(
     assert worst <= bound
 
 
+def _white_noise_gain(ts: float, tau: float) -> float:
+    """σ_out/σ_in of the recursion the module states, for white angle noise and a zero rate: its stationary
+    variance from the discrete Lyapunov equation (scipy), states (Ξ_f, b̂)."""
+    k = 1.0 - math.exp(-ts / tau)
+    kb = ts / (tau * BIAS_TIME_FACTOR * tau)
+    a_mat = np.array([[1.0 - k, -(1.0 - k) * ts], [kb, 1.0 - kb * ts]])
+    b_vec = np.array([[k], [-kb]])
+    return math.sqrt(linalg.solve_discrete_lyapunov(a_mat, b_vec @ b_vec.T)[0, 0])
+
+
 @pytest.mark.parametrize(("ts", "tau"), [(0.01, 0.5), (0.004, 0.2), (0.02, 0.1)])
-def test_white_angle_noise_is_attenuated_by_the_first_order_factor(ts: float, tau: float) -> None:
-    """Still vehicle, exact (zero) rate, white angle noise σ: the output's σ is σ·√((1−a)/(1+a))."""
+def test_white_angle_noise_is_attenuated_as_the_recursion_predicts(ts: float, tau: float) -> None:
+    """Still vehicle, exact (zero) rate, white angle noise σ: the output's σ is what the stated recursion's
+    Lyapunov equation gives, and within 12 % of the first-order filter's σ·√((1−a)/(1+a)) (the bias loop's
+    price)."""
     rng = np.random.default_rng(3)
     sigma = math.radians(0.1)
     f = AttitudeFilter(tau, ts)
-    noise = rng.normal(0.0, sigma, size=(40_000, 3))
-    out = np.array([f.update(tuple(n), (0.0, 0.0, 0.0)) for n in noise])[2000:]
+    noise = rng.normal(0.0, sigma, size=(60_000, 3))
+    out = np.array([f.update(tuple(n), (0.0, 0.0, 0.0)) for n in noise])[5000:]
     a = math.exp(-ts / tau)
-    expected = sigma * math.sqrt((1 - a) / (1 + a))
-    assert out.std(axis=0) == pytest.approx([expected] * 3, rel=0.08)
+    first_order = math.sqrt((1 - a) / (1 + a))
+    gain = _white_noise_gain(ts, tau)
+    assert 1.0 < gain / first_order < 1.12
+    assert out.std(axis=0) == pytest.approx([sigma * gain] * 3, rel=0.06)
 
 
 def test_yaw_through_180_degrees_stays_wrapped_and_continuous() -> None:
@@ -87,3 +102,32 @@ def test_off_passes_the_measurement_and_reset_takes_the_next_one_as_it_is() -> N
 def test_bad_time_constants_are_refused(tau: float, ts: float) -> None:
     with pytest.raises(ParameterError, match="attitude filter"):
         AttitudeFilter(tau, ts)
+
+
+@pytest.mark.parametrize(("ts", "tau", "bias_deg_s"), [(0.01, 0.5, -0.015), (0.004, 0.2, 0.3), (0.01, 0.5, 0.5)])
+def test_a_constant_rate_bias_is_learnt_and_leaves_no_offset(ts: float, tau: float, bias_deg_s: float) -> None:
+    """A still vehicle whose reported rate carries a constant bias b (ArduCopter SITL's hover: about −0.015 °/s).
+    A first-order complementary filter would sit τ_f·b off the estimate; this one learns b (within 1 % after six
+    of its time constants, 8·τ_f) and then passes the estimate without offset; the law's rate is less b̂."""
+    b = math.radians(bias_deg_s)
+    truth = (0.02, -0.01, 1.0)
+    f = AttitudeFilter(tau, ts)
+    n = int(6 * 8 * tau / ts * 1.5)
+    for _ in range(n):
+        out = f.update(truth, (b, b, b))
+    assert f.rate_bias == pytest.approx((b, b, b), rel=0.01)
+    assert max(abs(o - x) for o, x in zip(out, truth, strict=True)) < 0.01 * tau * abs(b)
+    assert f.unbiased((b, 0.0, -b)) == pytest.approx((0.0, -b, -2 * b), abs=0.01 * abs(b))
+
+
+def test_the_bias_estimate_is_bounded_and_survives_a_retune() -> None:
+    f = AttitudeFilter(0.5, 0.01)
+    for _ in range(20_000):  # 1 rad/s of "bias": far beyond any gyro's, clamped
+        f.update((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    assert f.rate_bias == (0.02, 0.02, 0.02)
+    g = AttitudeFilter(0.3, 0.01)
+    g.take_state(f)
+    assert g.rate_bias == f.rate_bias
+    f.reset()  # a re-engage: the angle is taken afresh, the sensor's bias is kept
+    assert f.rate_bias == (0.02, 0.02, 0.02)
+    assert AttitudeFilter(0.0, 0.01).unbiased((0.1, 0.2, 0.3)) == (0.1, 0.2, 0.3)
