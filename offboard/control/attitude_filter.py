@@ -24,8 +24,10 @@ attitude estimation (the integral term of Mahony's filter):
     Ξ_f(k) = Ξ_p(k) + (1 − a)·e,                          b̂(k) = b̂(k−1) − T·e/(τ_f·τ_b)
 
 whose error obeys s² + s/τ_f + 1/(τ_f·τ_b) = 0: real poles near −1/τ_f and −1/τ_b for τ_b = 8·τ_f (the
-bias is learnt over a few τ_b, slowly enough that a manoeuvre's passing mismatch barely moves it); |b̂| ≤
-0.02 rad/s. The law takes the rate less b̂ too (:meth:`AttitudeFilter.unbiased`).
+bias is learnt over a few τ_b); |b̂| ≤ 0.02 rad/s; and only while the axis turns slower than 2 °/s, as gyro
+bias is learnt at rest: PX4 SIH's angle and rate disagree during a 10° step (their latencies differ), and
+learnt as bias that left the holds after its steps 0.14–0.20° off, against 0.03–0.04° without learning (the
+sitl group, 2026-12-22). The law takes the rate less b̂ too (:meth:`AttitudeFilter.unbiased`).
 """
 
 from __future__ import annotations
@@ -35,11 +37,12 @@ import math
 from offboard.control.errors import ParameterError
 from offboard.control.model import Vec3
 
-__all__ = ["BIAS_LIMIT_RAD_S", "BIAS_TIME_FACTOR", "AttitudeFilter"]
+__all__ = ["BIAS_LEARN_BELOW_RAD_S", "BIAS_LIMIT_RAD_S", "BIAS_TIME_FACTOR", "AttitudeFilter"]
 
 _TWO_PI = 2.0 * math.pi
 BIAS_TIME_FACTOR = 8.0  # τ_b = 8·τ_f (module docstring)
 BIAS_LIMIT_RAD_S = 0.02
+BIAS_LEARN_BELOW_RAD_S = math.radians(2.0)  # learnt only while the axis' rate is below this (module docstring)
 
 
 def _wrap(x: float) -> float:
@@ -118,7 +121,8 @@ class AttitudeFilter:
                 pred = prev[i] + h * (w0[i] + rate[i]) - ts * b[i]
                 e = _wrap(angle[i] - pred)
                 out_l[i] = _wrap(pred + k * e)
-                b[i] = min(BIAS_LIMIT_RAD_S, max(-BIAS_LIMIT_RAD_S, b[i] - kb * e))
+                if -BIAS_LEARN_BELOW_RAD_S < rate[i] < BIAS_LEARN_BELOW_RAD_S:
+                    b[i] = min(BIAS_LIMIT_RAD_S, max(-BIAS_LIMIT_RAD_S, b[i] - kb * e))
             out = (out_l[0], out_l[1], out_l[2])
         self._angle = out
         self._rate = rate

@@ -120,10 +120,13 @@ def test_a_constant_rate_bias_is_learnt_and_leaves_no_offset(ts: float, tau: flo
     assert f.unbiased((b, 0.0, -b)) == pytest.approx((0.0, -b, -2 * b), abs=0.01 * abs(b))
 
 
-def test_the_bias_estimate_is_bounded_and_survives_a_retune() -> None:
+def test_the_bias_is_learnt_only_at_rest_bounded_and_survives_a_retune() -> None:
     f = AttitudeFilter(0.5, 0.01)
-    for _ in range(20_000):  # 1 rad/s of "bias": far beyond any gyro's, clamped
+    for _ in range(20_000):  # 1 rad/s reported, the angle still: a manoeuvre's mismatch, not a bias
         f.update((0.0, 0.0, 0.0), (1.0, 1.0, 1.0))
+    assert f.rate_bias == (0.0, 0.0, 0.0)
+    for _ in range(20_000):  # 0.03 rad/s of "bias" (1.7 deg/s, learnt): beyond the bound, clamped
+        f.update((0.0, 0.0, 0.0), (0.03, 0.03, 0.03))
     assert f.rate_bias == (0.02, 0.02, 0.02)
     g = AttitudeFilter(0.3, 0.01)
     g.take_state(f)
