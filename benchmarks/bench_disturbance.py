@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from offboard.link.ground_station import GroundStation
+from offboard.link.ground_station import GroundStation, GroundStationError
 
 LAWS = {
     "ours": [],
@@ -256,4 +256,7 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    try:
+        raise SystemExit(main())
+    except GroundStationError as exc:  # no autopilot, no PARAM_VALUE: one line, as before the shared station
+        raise SystemExit(f"bench_disturbance: {exc}") from None

@@ -85,7 +85,10 @@ class AttitudeFilter:
         return (b[0], b[1], b[2])
 
     def unbiased(self, rate: Vec3) -> Vec3:
-        """The measured rates less the estimated bias."""
+        """The measured rates less the estimated bias (the rates themselves when the filter is off: no work per
+        sample on the paper presets' path)."""
+        if not self._a:
+            return rate
         b = self._bias
         return (rate[0] - b[0], rate[1] - b[1], rate[2] - b[2])
 
