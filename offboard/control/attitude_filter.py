@@ -28,6 +28,11 @@ bias is learnt over a few τ_b); |b̂| ≤ 0.02 rad/s; and only while the axis t
 bias is learnt at rest: PX4 SIH's angle and rate disagree during a 10° step (their latencies differ), and
 learnt as bias that left the holds after its steps 0.14–0.20° off, against 0.03–0.04° without learning (the
 sitl group, 2026-12-22). The law takes the rate less b̂ too (:meth:`AttitudeFilter.unbiased`).
+
+``learn_bias=False`` (``[controller] rate_bias = false``, live ``ATT_BIAS_ON`` 0) keeps b̂ = 0: the first-order
+filter above. Where the autopilot reports no bias it only costs: PX4 SIH's hover shows none (−τ_f × its mean
+rate 0.003°, against offsets of −0.007/−0.003° that P has too), and with the NDO on, learning it raised our
+still-air tilt RMS from 0.024° to 0.029–0.032° (2026-12-22, docs/disturbance.md), so the PX4 presets do not.
 """
 
 from __future__ import annotations
@@ -54,7 +59,7 @@ class AttitudeFilter:
 
     __slots__ = ("_a", "_angle", "_bias", "_kb", "_rate", "_tau", "_ts")
 
-    def __init__(self, tau_s: float, ts_s: float) -> None:
+    def __init__(self, tau_s: float, ts_s: float, learn_bias: bool = True) -> None:
         if isinstance(tau_s, bool) or not (math.isfinite(tau_s) and tau_s >= 0):
             raise ParameterError(f"attitude filter time constant must be >= 0 s (0 = off), got {tau_s!r}")
         if tau_s and tau_s < ts_s:
@@ -65,7 +70,7 @@ class AttitudeFilter:
         self._tau = float(tau_s)
         self._ts = ts_s
         self._a = math.exp(-ts_s / tau_s) if tau_s > 0 else 0.0
-        self._kb = ts_s / (tau_s * BIAS_TIME_FACTOR * tau_s) if tau_s > 0 else 0.0
+        self._kb = ts_s / (tau_s * BIAS_TIME_FACTOR * tau_s) if tau_s > 0 and learn_bias else 0.0
         self._angle: Vec3 | None = None
         self._rate: Vec3 = (0.0, 0.0, 0.0)
         self._bias: list[float] = [0.0, 0.0, 0.0]
@@ -77,6 +82,11 @@ class AttitudeFilter:
     @property
     def enabled(self) -> bool:
         return self._a > 0.0
+
+    @property
+    def learns_bias(self) -> bool:
+        """Whether b̂ is estimated (on, and not ``learn_bias=False``)."""
+        return self._kb > 0.0
 
     @property
     def rate_bias(self) -> Vec3:
@@ -97,10 +107,11 @@ class AttitudeFilter:
         self._angle = None
 
     def take_state(self, other: AttitudeFilter) -> None:
-        """Continue from ``other``'s filtered angle and bias (a retune; the time constant may differ)."""
+        """Continue from ``other``'s filtered angle and bias (a retune; the time constant may differ; a filter that
+        does not learn the bias starts from none)."""
         self._angle = other._angle if self._a else None
         self._rate = other._rate
-        self._bias = list(other._bias) if self._a else [0.0, 0.0, 0.0]
+        self._bias = list(other._bias) if self._kb else [0.0, 0.0, 0.0]
 
     def update(self, angle: Vec3, rate: Vec3) -> Vec3:
         """The filtered angles for this sample's measured angles and Euler rates.

@@ -111,6 +111,7 @@ class AttitudeController:
         attitude_filter_s: float = 0.0,
         law: Law = "paper",
         p_gain: Vec3 = (0.0, 0.0, 0.0),
+        attitude_bias: bool = True,
     ) -> None:
         """``law``: ``"paper"`` flies the NDO + I/O-linearizing law; the baselines it is compared with
         (:mod:`offboard.control.baseline`) fly through the same service: ``"p"``, u = K_p ⊙ (r − Ξ) (a
@@ -119,7 +120,8 @@ class AttitudeController:
         ``delay_samples`` n > 0 (one for all axes, or roll, pitch, yaw): the command reaches the loop below
         n samples late (link + autopilot); the law then acts on the state predicted n samples ahead (a
         predictor, see :meth:`step`). ``attitude_filter_s`` > 0: the measured angles pass a complementary filter
-        with that time constant before the law and the NDO see them (:mod:`offboard.control.attitude_filter`, D14)."""
+        with that time constant before the law and the NDO see them (:mod:`offboard.control.attitude_filter`, D14);
+        ``attitude_bias``: that filter also learns the reported rates' bias (False: it does not)."""
         designs = AxisDesigns.of(design)
         if abs(designs.ts_s - model.ts_s) > 1e-12 * designs.ts_s:
             raise DesignError(
@@ -156,10 +158,10 @@ class AttitudeController:
         self._ndo = DisturbanceObserver((gains[0], gains[1], gains[2]), bound)  # type: ignore[arg-type]
         self._pre = PreController(designs)
         self._hold_zero = (False, False, False)
-        self._filter = AttitudeFilter(attitude_filter_s, ts)
+        self._filter = AttitudeFilter(attitude_filter_s, ts, learn_bias=attitude_bias)
         self._last_u: Vec3 | None = None  # the last command applied (for a bumpless retune)
         self._match_u: Vec3 | None = None  # set by retuned(): the next step continues from this command
-        self._limits = (u_limit, d_hat_bound_rad_s2, disturbance, delays, attitude_filter_s)
+        self._limits = (u_limit, d_hat_bound_rad_s2, disturbance, delays, attitude_filter_s, attitude_bias)
 
     @property
     def law(self) -> Law:
@@ -244,6 +246,7 @@ class AttitudeController:
         disturbance: DisturbanceSource | None = None,
         delay_samples: int | tuple[object, ...] | None = None,
         attitude_filter_s: float | None = None,
+        attitude_bias: bool | None = None,
     ) -> AttitudeController:
         """A controller with some of this one's design changed, taking over its state bumplessly.
 
@@ -258,7 +261,7 @@ class AttitudeController:
         """
         design = design or self._design
         model = model or self._model
-        old_lim, old_bound, old_src, old_delay, old_filter = self._limits
+        old_lim, old_bound, old_src, old_delay, old_filter, old_bias = self._limits
         new = AttitudeController(
             design,
             model,
@@ -269,6 +272,7 @@ class AttitudeController:
             attitude_filter_s=old_filter if attitude_filter_s is None else attitude_filter_s,
             law=self._law,
             p_gain=self._p_gain,
+            attitude_bias=old_bias if attitude_bias is None else attitude_bias,
         )
         if abs(new._ts - self._ts) > 1e-12 * self._ts:
             raise DesignError("the sampling time cannot change by a retune; build a new controller")

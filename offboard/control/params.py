@@ -6,7 +6,8 @@ A parameter file has these tables (see params/paper.toml for a commented example
 * ``[controller]`` ``knowledge_factor`` — the controller's model is this fraction of every true
                    value (Sec. VI: 0.8) —, ``ts_s``, the sampling time to run at, and
                    ``bumpless_start`` (preload the integrator from the first measurement) and
-                   ``attitude_filter_s``, the complementary filter on the measured attitude (0 = off; D14).
+                   ``attitude_filter_s``, the complementary filter on the measured attitude (0 = off; D14),
+                   ``rate_bias``, whether that filter learns the reported rates' bias (default true).
 * ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles, for every axis;
                    ``[design.yaw]`` overrides any of its keys for yaw alone (D16).
 * ``[limits]``     ``saturation`` per channel (N, N, N·m; 0 = none) and ``d_hat_bound_rad_s2``.
@@ -202,6 +203,7 @@ class ParamSet:
     limits: LimitsConfig
     inner_loop: InnerLoopConfig = field(default_factory=InnerLoopConfig)
     attitude_filter_s: float = 0.0  # complementary filter on the measured attitude, s (0 = off; D14)
+    rate_bias: bool = True  # that filter learns the reported rates' bias ([controller] rate_bias; D14)
     scenario: Mapping[str, Any] = field(default_factory=dict)
     interpretation: Mapping[str, Any] = field(default_factory=dict)
     yaw_design_spec: DesignSpec | None = None  # ``[design.yaw]``: yaw's own design (D16)
@@ -333,8 +335,10 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
     ):
         raise ParameterError(f"controller.attitude_filter_s must be a time constant >= 0 s (0 = off), "
                              f"got {att_filter!r}")
-    if not isinstance(bumpless, bool):
-        raise ParameterError(f"controller.bumpless_start must be true or false, got {bumpless!r}")
+    rate_bias = ctl.pop("rate_bias", True)
+    for key, flag in (("bumpless_start", bumpless), ("rate_bias", rate_bias)):
+        if not isinstance(flag, bool):
+            raise ParameterError(f"controller.{key} must be true or false, got {flag!r}")
     if ctl:
         raise ParameterError(f"controller: unknown key(s) {', '.join(sorted(ctl))}")
     if isinstance(ts, bool) or not isinstance(ts, int | float) or not (math.isfinite(ts) and ts > 0):
@@ -357,6 +361,7 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
         limits=LimitsConfig.from_mapping(raw.get("limits", {})),
         inner_loop=InnerLoopConfig.from_mapping(raw.get("inner_loop", {})),
         attitude_filter_s=float(att_filter),
+        rate_bias=rate_bias,
         scenario=dict(raw.get("scenario", {})),
         interpretation=dict(raw.get("interpretation", {})),
         yaw_design_spec=yaw_spec,

@@ -249,6 +249,7 @@ async def _fly_variant(
         d_hat_bound_rad_s2=scenario.d_hat_bound_rad_s2,
         disturbance=VARIANTS[variant],
         attitude_filter_s=pset.attitude_filter_s,
+        attitude_bias=pset.rate_bias,
     )
     profile = scenario.profile()
     conv_true = to_angular_acceleration(scenario.disturbance_unit, pset.vehicle)

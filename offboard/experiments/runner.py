@@ -132,6 +132,7 @@ def run_variant(
         d_hat_bound_rad_s2=scenario.d_hat_bound_rad_s2,
         disturbance=source,
         attitude_filter_s=pset.attitude_filter_s,
+        attitude_bias=pset.rate_bias,
     )
     plant = QuadrotorPlant(
         pset.vehicle,

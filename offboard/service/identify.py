@@ -262,6 +262,7 @@ def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Sup
             "fly calmer air, a larger --amplitude, or check the output mode"
         )
     assert sup.spec is not None and sup.measured_rate_hz is not None
+    pset = sup.pset  # no --params: the autopilot's own preset, picked at the handshake, is the file's base
     choices = choose_designs(pset, cfg.run.output, fits, sup.measured_rate_hz)
     for name, c in choices.items():
         print(f"design {name.replace('_', ' and ')}: closed loop -{c.bandwidth_rad_s:g} rad/s (double), model "

@@ -108,6 +108,7 @@ def flight_controller(
             d_hat_bound_rad_s2=pset.limits.d_hat_bound_rad_s2,
             delay_samples=pset.inner_loop.delay_samples(ts_s) if output != "actuator" else 0,
             attitude_filter_s=pset.attitude_filter_s,
+            attitude_bias=pset.rate_bias,
             law=law,
             p_gain=p_gain,
             disturbance="ndo" if ndo else "none",

@@ -134,3 +134,40 @@ def test_the_bias_is_learnt_only_at_rest_bounded_and_survives_a_retune() -> None
     f.reset()  # a re-engage: the angle is taken afresh, the sensor's bias is kept
     assert f.rate_bias == (0.02, 0.02, 0.02)
     assert AttitudeFilter(0.0, 0.01).unbiased((0.1, 0.2, 0.3)) == (0.1, 0.2, 0.3)
+
+
+def test_without_bias_learning_it_is_the_first_order_filter_and_sits_tau_f_times_the_bias_off() -> None:
+    """``learn_bias=False`` (the PX4 presets, ATT_BIAS_ON 0): b̂ stays 0, every sample is the first-order
+    recursion of the module docstring written out here, and a constant bias b leaves the estimate τ_f·b off
+    (the offset the learning removes); a retune into it drops a learnt bias, one out of it starts from none."""
+    ts, tau, b = 0.01, 0.5, math.radians(0.5)
+    a = math.exp(-ts / tau)
+    f = AttitudeFilter(tau, ts, learn_bias=False)
+    assert f.enabled and not f.learns_bias and AttitudeFilter(tau, ts).learns_bias
+    rng = np.random.default_rng(7)
+    prev_out, prev_rate = None, (0.0, 0.0, 0.0)
+    for _ in range(5000):
+        ang = tuple(float(x) for x in rng.normal(0.0, 0.002, 3))
+        rate = (b, b, b)
+        out = f.update(ang, rate)  # type: ignore[arg-type]
+        if prev_out is not None:
+            for i in range(3):
+                pred = prev_out[i] + 0.5 * ts * (prev_rate[i] + rate[i])
+                assert out[i] == pytest.approx(pred + (1 - a) * (ang[i] - pred), abs=1e-12)
+        prev_out, prev_rate = out, rate
+    assert f.rate_bias == (0.0, 0.0, 0.0)
+    assert f.unbiased((0.1, 0.2, 0.3)) == (0.1, 0.2, 0.3)
+    still = AttitudeFilter(tau, ts, learn_bias=False)
+    for _ in range(5000):
+        out = still.update((0.0, 0.0, 0.0), (b, b, b))
+    assert out == pytest.approx((tau * b,) * 3, rel=0.02)  # the first-order filter's offset: τ_f·b
+    learnt = AttitudeFilter(tau, ts)
+    for _ in range(20_000):
+        learnt.update((0.0, 0.0, 0.0), (b, b, b))
+    assert learnt.rate_bias[0] == pytest.approx(b, rel=0.01)
+    off = AttitudeFilter(tau, ts, learn_bias=False)
+    off.take_state(learnt)
+    assert off.rate_bias == (0.0, 0.0, 0.0)
+    on = AttitudeFilter(tau, ts)
+    on.take_state(off)
+    assert on.rate_bias == (0.0, 0.0, 0.0)

@@ -61,6 +61,7 @@ ndo_gain = 0.35
         (GOOD_DESIGN + "[controller]\nknowledge_factor = 0\n", ParameterError, "knowledge_factor"),
         (GOOD_DESIGN + "[controller]\nattitude_filter_s = -0.5\n", ParameterError, "attitude_filter_s"),
         (GOOD_DESIGN + "[controller]\nattitude_filter_s = true\n", ParameterError, "attitude_filter_s"),
+        (GOOD_DESIGN + "[controller]\nrate_bias = 0\n", ParameterError, "rate_bias must be true or false"),
     ],
 )
 def test_bad_files_are_refused_clearly(tmp_path: Path, text: str, exc: type[Exception], match: str) -> None:
@@ -111,3 +112,7 @@ def test_rate_presets_keep_the_law_and_choose_the_observer_per_rate() -> None:
         assert poles[250] == pytest.approx(poles[100])
         assert all(load_param_set(mode + sfx).attitude_filter_s == 0.5 for sfx in ("_50hz", "", "_250hz"))
     assert all(load_param_set(name).attitude_filter_s == 0.0 for name in ("paper", "paper_rho0", "flyable"))
+    # the rate bias is learnt unless a file says not (the PX4 presets: PX4 SIH reports none, D14)
+    assert {name: load_param_set(name).rate_bias for name in ("rates", "rates_ardupilot", "attitude_ardupilot",
+                                                              "rates_px4", "attitude_px4")} == {
+        "rates": True, "rates_ardupilot": True, "attitude_ardupilot": True, "rates_px4": False, "attitude_px4": False}

@@ -129,3 +129,32 @@ def test_switching_the_observer_off_and_on_in_flight_is_bumpless(steps: int, bac
                 plant.advance(ctl.step(plant.meas()).u)
         flights.append(list(plant.ang))
     assert max(abs(x - y) for x, y in zip(*flights, strict=True)) < math.radians(0.5)
+
+
+def test_switching_the_rate_bias_learning_off_and_on_in_flight_is_bumpless() -> None:
+    """ATT_BIAS_ON 1 → 0 → 1 with the attitude filter on and the reported rate biased by 0.01 rad/s: the
+    command continues across each switch; off drops the learnt bias, on learns it again from none."""
+    plant = RateLoop(0.05)
+    bias = 0.01
+
+    def meas() -> AttitudeMeasurement:
+        m = plant.meas()
+        r = m.euler_rate_rad_s
+        return AttitudeMeasurement(m.euler_rad, (r[0] + bias, r[1] + bias, r[2] + bias))
+
+    ctl = controller(-8.0, -3.0, -20.0, 0.05, attitude_filter_s=0.5)
+    ctl.engage(meas())
+    u = (0.0, 0.0, 0.0)
+    for _ in range(3000):
+        u = ctl.step(meas()).u
+        plant.advance(u)
+    assert ctl.attitude_filter.rate_bias[0] > 0.5 * bias
+    for on in (False, True):
+        ctl = ctl.retuned(attitude_bias=on)
+        assert ctl.attitude_filter.learns_bias is on and ctl.attitude_filter.rate_bias == (0.0, 0.0, 0.0)
+        u_next = ctl.step(meas()).u
+        assert u_next == pytest.approx(u, abs=1e-9)
+        for _ in range(500):
+            u = ctl.step(meas()).u
+            plant.advance(u)
+    assert ctl.attitude_filter.rate_bias[0] > 0.0

@@ -119,6 +119,12 @@ def test_a_ground_station_lists_reads_and_sets_the_services_parameters(
     assert after["CL_A1"].param_value == pytest.approx(-(z1 + z2), rel=1e-6)
     assert after["CL_A2"].param_value == pytest.approx(z1 * z2, rel=1e-6)
     s.wait_for(r"parameter CL_P1 = -3 applied \(with CL_A1, CL_A2\)", 5)
+    # the attitude filter's rate-bias learning (D14): on in this preset, an int32 switched off live
+    assert params["ATT_BIAS_ON"].param_type == M.MAV_PARAM_TYPE_INT32
+    assert decode_param_value("px4", float(params["ATT_BIAS_ON"].param_value), M.MAV_PARAM_TYPE_INT32) == 1
+    echoed, _ = set_param(v, "ATT_BIAS_ON", 0)
+    assert echoed == 0
+    s.wait_for(r"parameter ATT_BIAS_ON = 0 applied", 5)
 
 
 def test_invalid_and_destabilizing_sets_are_refused_with_the_unchanged_value_and_a_reason(
@@ -132,9 +138,11 @@ def test_invalid_and_destabilizing_sets_are_refused_with_the_unchanged_value_and
         ("NDO_L", 2.5, "outside"),
         ("CL_A2", 0.45, "not stable"),  # with CL_A1 = -1.92: a root at z = 1.65
         ("OUT_MODE", 1, "cannot change while in control"),
+        ("ATT_BIAS_ON", 2, "outside"),
     ):
         echoed, texts = set_param(v, name, bad)
-        assert echoed == pytest.approx(float(before[name].param_value)), (name, bad)
+        was = decode_param_value("px4", float(before[name].param_value), int(before[name].param_type))
+        assert echoed == pytest.approx(was), (name, bad)
         texts += statustexts(v, 0.3)
         assert any(reason in t for t in texts), (name, texts)
     # the same pair reached through TUNE_HOLD, both changes applied at once

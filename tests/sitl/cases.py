@@ -11,6 +11,8 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
+from offboard.control.params import load_param_set
+from offboard.service.presets import preset_name
 from tests.service.conftest import Service
 from tests.sitl.conftest import Gcs, ground_station, sitl
 from tests.sitl.flights import airborne, fly_steps, judge, mavproxy, never_diverged
@@ -87,6 +89,10 @@ def identify_then_fly_its_file(gcs: Gcs, services: Callable[..., Service], tmp_p
     for axis in ("roll", "pitch"):
         assert fits[axis]["vaf_check"] >= 0.9 and 0.7 < fits[axis]["gain"] < 1.3, fits[axis]
     assert fits["yaw"]["tau_s"] > 3 * fits["roll"]["tau_s"]  # yaw's loop is the slow one, on both autopilots
+    # the file is the autopilot's own preset (no --params) with what identify chose: its filter settings carry over
+    preset = load_param_set(preset_name("rates", None, gcs.sitl.name))
+    written = load_param_set(out)
+    assert (written.rate_bias, written.attitude_filter_s) == (preset.rate_bias, preset.attitude_filter_s)
     gcs.wait_mode(gcs.sitl.hold)
     steps_and_sigint_hand_back(gcs, services, tmp_path, "--params", str(out))
 
