@@ -48,7 +48,9 @@ async def check_configuration(s: AutopilotSession, spec: FlavourSpec, *, configu
         )
     for name, old, new, _ in wanted:
         try:
-            got = await s.set_param(name, new)
+            # a set is idempotent and happens once, on the ground: 5 tries, not the per-request 3 — over a link
+            # losing 5 % each way (tests/service/test_faults.py) 3 tries once missed COM_RCL_EXCEPT (2026-12-22)
+            got = await s.set_param(name, new, retries=5)
         except (ParamRefusedError, LinkTimeoutError) as exc:
             raise ConfigurationError(f"could not set {name} to {new:g}: {exc}") from None
         print(f"configured {name}: {old:g} -> {got:g}", flush=True)
