@@ -32,7 +32,7 @@ sitl group, 2026-12-22). The law takes the rate less b̂ too (:meth:`AttitudeFil
 ``learn_bias=False`` (``[controller] rate_bias = false``, live ``ATT_BIAS_ON`` 0) keeps b̂ = 0: the first-order
 filter above. Where the autopilot reports no bias it only costs: PX4 SIH's hover shows none (−τ_f × its mean
 rate 0.003°, against offsets of −0.007/−0.003° that P has too), and with the NDO on, learning it raised our
-still-air tilt RMS from 0.024° to 0.029–0.032° (2026-12-22, docs/disturbance.md), so the PX4 presets do not.
+still-air tilt RMS from 0.024–0.026° to 0.029–0.032° (2026-12-22, docs/disturbance.md), so the PX4 presets do not.
 """
 
 from __future__ import annotations
