@@ -39,6 +39,7 @@ from offboard.control.identify import LoopFit, fit_first_order, fit_second_order
 from offboard.control.params import ParamSet, parse_param_set, resolve_param_path
 from offboard.errors import IdentificationError, UsageError
 from offboard.service.flight import Excitation, ExcitationLog
+from offboard.service.gyro_filter import read_gyro_lowpass
 from offboard.service.supervisor import RunConfig, Supervisor
 
 __all__ = ["IdentifyConfig", "doublets", "run_identification"]
@@ -160,7 +161,8 @@ def choose_designs(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_h
 
 
 def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: float, flavour: str,
-                out: Path, choices: dict[str, Choice] | None = None) -> dict[str, Any]:
+                out: Path, choices: dict[str, Choice] | None = None, *,
+                gyro_lowpass_hz: float | None = None) -> dict[str, Any]:
     """The base file's TOML with the identified inner loop, the design chosen for it per axis group (D17) and
     the record of the fits and the choice (validated)."""
     src = resolve_param_path(base.name) if base.path is None else base.path
@@ -207,6 +209,8 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
         "output": output,
         "attitude_rate_hz": round(rate_hz, 2),
     }
+    if gyro_lowpass_hz is not None:  # the autopilot's gyro filter the loop was flown with (gyro_filter.py)
+        record["gyro_lowpass_hz"] = round(gyro_lowpass_hz, 3)
     for axis, f in fits.items():
         entry = {"gain": round(f.gain, 4), "delay_s": round(f.delay_s, 4), "vaf_fit": round(f.vaf_fit, 4),
                  "vaf_check": round(f.vaf_check, 4), "samples": f.samples,
@@ -242,7 +246,11 @@ def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Sup
         raise UsageError("offboard identify flies --output rates or attitude (the loops under them)")
     logs: dict[int, tuple[ExcitationLog, float]] = {}
 
+    lowpass: list[float | None] = [None]
+
     async def mission(sup: Supervisor) -> None:
+        assert sup.spec is not None
+        lowpass[0] = await read_gyro_lowpass(sup.session, sup.spec.name)  # recorded with the fit (gyro_filter.py)
         await _excite(sup, cfg, logs)
 
     sup = Supervisor(pset, cfg.run, mission=mission)
@@ -268,7 +276,8 @@ def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Sup
         print(f"design {name.replace('_', ' and ')}: closed loop -{c.bandwidth_rad_s:g} rad/s (double), model "
               f"-{2 * c.bandwidth_rad_s:g}, NDO -{c.ndo_ratio * c.bandwidth_rad_s:g}; margin to "
               f"{c.checked_delay_samples} samples of delay ({len(c.rejected)} faster refused)", flush=True)
-    data = design_file(pset, cfg.run.output, fits, sup.measured_rate_hz, sup.spec.name, cfg.out, choices)
+    data = design_file(pset, cfg.run.output, fits, sup.measured_rate_hz, sup.spec.name, cfg.out, choices,
+                       gyro_lowpass_hz=lowpass[0])
     _write_atomically(cfg.out, data)
     if report is not None:
         report({"file": str(cfg.out), "output": cfg.run.output, "identification": data["identification"],

@@ -48,6 +48,7 @@ from offboard.link.tlog import TlogWriter
 from offboard.service.configuration import check_configuration
 from offboard.service.engage import engage
 from offboard.service.flight import FlightLoop
+from offboard.service.gyro_filter import lowpass_mismatch, read_gyro_lowpass
 from offboard.service.handshake import POSITION_RATE_HZ, is_bundled_bridge, meet_vehicle, request_stream
 from offboard.service.live import LiveParams
 from offboard.service.modes import OutputSetup, flight_controller
@@ -199,6 +200,11 @@ class Supervisor:
         if self.config.flavour_preset:
             # the bundled bridge speaks PX4/ArduPilot but flies the paper's plant: the generic presets are its own
             self._use_preset(None if await is_bundled_bridge(s) else self.spec.name)
+        recorded = self.pset.identification.get("gyro_lowpass_hz")
+        if recorded is not None:  # the file says which gyro filter it was identified with: the vehicle's now?
+            warning = lowpass_mismatch(recorded, await read_gyro_lowpass(s, self.spec.name), self.spec.name)
+            if warning:
+                log.warning(warning)
         rate = self.config.rate_hz or 1.0 / self.pset.ts_s
         self.loop = self._build_loop(1.0 / rate, vertical)
         unsub.append(s.subscribe_attitude(self.loop.on_sample))

@@ -55,6 +55,7 @@ def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_
     assert "handed back: the vehicle is in LOITER, armed" in output
     raw = tomllib.loads(out.read_text())
     fit = raw["identification"]["roll"]
+    assert "gyro_lowpass_hz" not in raw["identification"]  # the bridge filters no gyro, so none is recorded
     expected = pi_loop_time_constant(30.0, SIM_RATE_I)
     assert fit["tau_s"] == pytest.approx(expected, rel=0.12), (fit, expected)
     assert fit["vaf_check"] >= 0.97 and fit["gain"] == pytest.approx(1.0, abs=0.08)

@@ -9,9 +9,11 @@ import tomllib
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from pymavlink import mavutil
 
 from offboard.control.params import load_param_set
+from offboard.service.gyro_filter import GYRO_LOWPASS_PARAM
 from offboard.service.presets import preset_name
 from tests.service.conftest import Service
 from tests.sitl.conftest import Gcs, ground_station, sitl
@@ -48,11 +50,23 @@ def handshake_and_configuration_check(gcs: Gcs, services: Callable[..., Service]
     s.wait_for(r"parameter server: \d+ parameters", 10)
     code, _ = s.stop(signal.SIGINT)
     assert code == 0, s.output
+    # a gyro low-pass other than the one the preset was identified with is said at the handshake
+    lowpass = GYRO_LOWPASS_PARAM[gcs.sitl.name]
+    was = gcs.param(lowpass)
+    try:
+        gcs.param(lowpass, was + 10.0)
+        s = services("--connect", gcs.sitl.url, "--configure")
+        s.wait_for(rf"{lowpass} is {was + 10.0:g} Hz, but this design was identified with {was:g} Hz", 30)
+        s.wait_for(r"parameter server: \d+ parameters", 10)
+        assert s.stop(signal.SIGINT)[0] == 0, s.output
+    finally:
+        gcs.param(lowpass, was)
 
 
 def steps_and_sigint_hand_back(gcs: Gcs, services: Callable[..., Service], tmp_path: Path, *args: str) -> None:
     s, msgs = fly_steps(gcs, services, tmp_path, *args)
     judged(s, msgs, " ".join(args) or "the autopilot's rates preset (no --params)")
+    assert "but this design was identified with" not in s.output  # the file's gyro filter is the SITL's
     code, took = s.stop(signal.SIGINT)
     assert code == 0 and took < 5.0, s.output
     hb = gcs.wait_mode(gcs.sitl.hold)
@@ -93,6 +107,8 @@ def identify_then_fly_its_file(gcs: Gcs, services: Callable[..., Service], tmp_p
     preset = load_param_set(preset_name("rates", None, gcs.sitl.name))
     written = load_param_set(out)
     assert (written.rate_bias, written.attitude_filter_s) == (preset.rate_bias, preset.attitude_filter_s)
+    # the gyro low-pass the loop was flown with, as the autopilot reports it to a ground station
+    assert fits["gyro_lowpass_hz"] == pytest.approx(gcs.param(GYRO_LOWPASS_PARAM[gcs.sitl.name]))
     gcs.wait_mode(gcs.sitl.hold)
     steps_and_sigint_hand_back(gcs, services, tmp_path, "--params", str(out))
 
