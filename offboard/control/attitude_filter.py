@@ -95,9 +95,9 @@ class AttitudeFilter:
         return (b[0], b[1], b[2])
 
     def unbiased(self, rate: Vec3) -> Vec3:
-        """The measured rates less the estimated bias (the rates themselves when the filter is off: no work per
-        sample on the paper presets' path)."""
-        if not self._a:
+        """The measured rates less the estimated bias (the rates themselves when no bias is learnt — the filter off
+        or ``learn_bias=False``, where b̂ stays 0: no work per sample on those paths)."""
+        if not self._kb:
             return rate
         b = self._bias
         return (rate[0] - b[0], rate[1] - b[1], rate[2] - b[2])
@@ -135,7 +135,7 @@ class AttitudeFilter:
                 pred = prev[i] + h * (w0[i] + rate[i]) - ts * b[i]
                 e = _wrap(angle[i] - pred)
                 out_l[i] = _wrap(pred + k * e)
-                if -BIAS_LEARN_BELOW_RAD_S < rate[i] < BIAS_LEARN_BELOW_RAD_S:
+                if kb and -BIAS_LEARN_BELOW_RAD_S < rate[i] < BIAS_LEARN_BELOW_RAD_S:
                     b[i] = min(BIAS_LIMIT_RAD_S, max(-BIAS_LIMIT_RAD_S, b[i] - kb * e))
             out = (out_l[0], out_l[1], out_l[2])
         self._angle = out

@@ -270,13 +270,13 @@ def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Sup
             "fly calmer air, a larger --amplitude, or check the output mode"
         )
     assert sup.spec is not None and sup.measured_rate_hz is not None
-    pset = sup.pset  # no --params: the autopilot's own preset, picked at the handshake, is the file's base
-    choices = choose_designs(pset, cfg.run.output, fits, sup.measured_rate_hz)
+    base = sup.pset  # no --params: the autopilot's own preset, picked at the handshake, is the file's base
+    choices = choose_designs(base, cfg.run.output, fits, sup.measured_rate_hz)
     for name, c in choices.items():
         print(f"design {name.replace('_', ' and ')}: closed loop -{c.bandwidth_rad_s:g} rad/s (double), model "
               f"-{2 * c.bandwidth_rad_s:g}, NDO -{c.ndo_ratio * c.bandwidth_rad_s:g}; margin to "
               f"{c.checked_delay_samples} samples of delay ({len(c.rejected)} faster refused)", flush=True)
-    data = design_file(pset, cfg.run.output, fits, sup.measured_rate_hz, sup.spec.name, cfg.out, choices,
+    data = design_file(base, cfg.run.output, fits, sup.measured_rate_hz, sup.spec.name, cfg.out, choices,
                        gyro_lowpass_hz=lowpass[0])
     _write_atomically(cfg.out, data)
     if report is not None:
