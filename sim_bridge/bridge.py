@@ -141,6 +141,7 @@ class SimBridge:
         self._warned: dict[str, float] = {}
         self._refusals = Throttle(per_s=2.0)
         self._lockstep_last_step_wall = 0.0
+        self.lockstep_resends = 0  # re-sent setpoints answered, not applied (SIM_LOCKSTEP_ACK)
         self._stopping = asyncio.Event()
         self.params.on_change(self._param_changed)
 
@@ -473,7 +474,25 @@ class SimBridge:
         self._ack(link, msg, M.MAVLINK_MSG_ID_SET_MODE, result)  # ArduPilot acks SET_MODE like a command
         self._flush_events()
 
+    def _is_lockstep_resend(self, stamp_ms: int) -> bool:
+        """SIM_LOCKSTEP_ACK: a setpoint stamped with an older state than the plant's is a re-send.
+
+        A client that re-sends its setpoint when the plant repeats its state cannot tell a lost
+        setpoint from a late one; applying a late one's re-send would step the plant twice on one
+        sample. Such a re-send is answered with the current ATTITUDE and not applied. Only while
+        armed: a disarmed plant does not move, and proof-of-life setpoints need no stamp.
+        """
+        if not (self.config.lockstep and self.ap.armed and int(self.params["SIM_LOCKSTEP_ACK"])):
+            return False
+        if stamp_ms >= telemetry.time_boot_ms(self.ap):
+            return False
+        self.lockstep_resends += 1
+        self.broadcast(telemetry.attitude(self.ap))
+        return True
+
     def _on_set_attitude_target(self, link: Link, msg: MAVLinkMessage) -> None:
+        if self._is_lockstep_resend(int(msg.time_boot_ms)):
+            return
         if self.flavour.name == "ardupilot" and self.ap.mode.behaviour is not Behaviour.EXTERNAL:
             self._warn_once("notguided", "Attitude target ignored: not in GUIDED/GUIDED_NOGPS")
         else:
@@ -494,6 +513,8 @@ class SimBridge:
             self.lockstep_advance()
 
     def _on_set_actuator_control_target(self, link: Link, msg: MAVLinkMessage) -> None:
+        if self._is_lockstep_resend(int(msg.time_usec) // 1000):
+            return
         # PX4 takes offboard setpoints as proof of life in any mode (OFFBOARD needs them first) and
         # applies them only in OFFBOARD; ArduPilot, like for attitude targets, only in GUIDED.
         if self.flavour.name == "ardupilot" and self.ap.mode.behaviour is not Behaviour.EXTERNAL:

@@ -43,6 +43,11 @@ def build_param_table(pset: ParamSet, flavour: Flavour, defaults: dict[str, floa
         ParamSpec("SIM_U_MAX", u_max, 0.1, 1e6, description="per-channel moment limit, N (N m on yaw)"),
         ParamSpec("SIM_TS", 0.001, 0.0002, 0.02, description="plant step, s (RK4, ZOH input)"),
         ParamSpec("SIM_LOCKSTEP_DT", pset.ts_s, 0.0002, 0.1, description="lockstep: sim time per command, s"),
+        ParamSpec(
+            "SIM_LOCKSTEP_ACK", 0, 0, 1, "int32",
+            "lockstep: 1 = setpoints carry the time_boot_ms of the ATTITUDE they answer; an older one is a "
+            "re-send of a setpoint already applied: answered, not applied again",
+        ),
         ParamSpec("SIM_INNER_HZ", 500.0, 50.0, 5000.0, description="inner attitude/rate loop rate, Hz"),
         ParamSpec("SIM_ATT_P", 6.0, 0.0, 50.0, description="attitude loop P, (rad/s)/rad"),
         ParamSpec("SIM_RATE_P", 20.0, 0.0, 500.0, description="rate loop P, (rad/s^2)/(rad/s)"),

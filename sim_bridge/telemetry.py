@@ -63,6 +63,11 @@ def _measured_ned(ap: Autopilot) -> tuple[Vec3, Vec3]:
     return wrap_euler(ned_from_paper(e)), ned_from_paper(body)
 
 
+def time_boot_ms(ap: Autopilot) -> int:
+    """The plant's time as ATTITUDE reports it."""
+    return _ms(ap.plant.t_s)
+
+
 def attitude(ap: Autopilot) -> MAVLinkMessage:
     e, (p, q, r) = _measured_ned(ap)
     return mavlink.MAVLink_attitude_message(_ms(ap.plant.t_s), e[0], e[1], e[2], p, q, r)

@@ -68,10 +68,22 @@ class Bridge:
         return self.log.read_text()
 
 
+def _msgid(data: bytes) -> int | None:
+    """The message id of a datagram's first MAVLink 2 (0xFD) or 1 (0xFE) frame."""
+    if len(data) > 10 and data[0] == 0xFD:
+        return int.from_bytes(data[7:10], "little")
+    if len(data) > 6 and data[0] == 0xFE:
+        return data[5]
+    return None
+
+
 class UdpRelay:
     """vehicle (udpout → ``bridge_port``) ⇄ relay ⇄ service (udpin on ``service_port``), seeded: towards the
     service it drops ``loss``, duplicates ``dup`` and delays datagrams by a random 0..``jitter_s`` (so some
-    arrive out of order); towards the vehicle it drops ``loss_up``. ``counts`` covers both directions."""
+    arrive out of order); towards the vehicle it drops ``loss_up`` and holds the datagrams numbered in
+    ``late_up`` (counted among those carrying a message id in ``late_up_ids``) for ``late_up_s``, and
+    drops the first datagram holding each byte string in ``drop_up_once``. ``counts`` covers both
+    directions."""
 
     def __init__(
         self, *, loss: float, dup: float = 0.0, jitter_s: float = 0.0, loss_up: float = 0.0, seed: int = 7
@@ -83,6 +95,12 @@ class UdpRelay:
         self.bridge_port = int(self.bridge_side.getsockname()[1])
         self.service_port = free_port()
         self.loss, self.dup, self.jitter_s, self.loss_up = loss, dup, jitter_s, loss_up
+        self.late_up: set[int] = set()
+        self.late_up_ids: set[int] = set()
+        self.late_up_s = 0.0
+        self.drop_up_once: set[bytes] = set()
+        self._up_seen = 0
+        self._up_queue: list[tuple[float, int, bytes]] = []
         self.rng = random.Random(seed)
         self.counts = {"dropped": 0, "duplicated": 0, "passed": 0, "from_service": 0, "to_service": 0}
         self.block: set[int] = set()  # MAVLink 2 message ids withheld from the service (changeable at run time)
@@ -104,7 +122,12 @@ class UdpRelay:
                     self.service_side.sendto(data, ("127.0.0.1", self.service_port))
                     self.counts["to_service"] += 1
                     self.to_service_log.append((time.monotonic(), data))
-            wait = max(0.0, min(0.01, self._queue[0][0] - now)) if self._queue else 0.01
+            while self._up_queue and self._up_queue[0][0] <= now and self._bridge_addr is not None:
+                _, _, data = heapq.heappop(self._up_queue)
+                with contextlib.suppress(OSError):
+                    self.bridge_side.sendto(data, self._bridge_addr)
+            due = [q[0][0] for q in (self._queue, self._up_queue) if q]
+            wait = max(0.0, min(0.01, min(due) - now)) if due else 0.01
             ready, _, _ = select.select(socks, [], [], wait)
             for s in ready:
                 try:
@@ -132,7 +155,19 @@ class UdpRelay:
                     if self.rng.random() < self.loss_up:
                         self.counts["dropped"] += 1
                         continue
+                    hit = next((b for b in self.drop_up_once if b in data), None)
+                    if hit is not None:
+                        self.drop_up_once.discard(hit)
+                        self.counts["dropped"] += 1
+                        continue
                     self.counts["passed"] += 1
+                    if _msgid(data) in self.late_up_ids:
+                        self._up_seen += 1
+                        if self._up_seen in self.late_up:
+                            self._n += 1
+                            heapq.heappush(self._up_queue, (time.monotonic() + self.late_up_s, self._n, data))
+                            self.counts["late"] = self.counts.get("late", 0) + 1
+                            continue
                     with contextlib.suppress(OSError):
                         self.bridge_side.sendto(data, self._bridge_addr)
 

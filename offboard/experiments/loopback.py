@@ -38,7 +38,6 @@ from offboard.experiments.scenario import Scenario
 from offboard.link.flavours import AP_GUID_OPTIONS_THRUST, flavour_spec
 from offboard.link.frames import ned_from_paper
 from offboard.link.mavlink import mavlink
-from offboard.link.params import encode_param_value
 from offboard.link.session import AutopilotSession, LinkTimeoutError
 from offboard.service.loop import ControlLoop
 from offboard.service.modes import OUTPUT_MODES, output_setup
@@ -140,6 +139,7 @@ def _plant_params(pset: ParamSet, scenario: Scenario, flavour: str, mode: Output
         ("SIM_TS", plant_ts),
         ("SIM_INNER_HZ", inner_hz),
         ("SIM_LOCKSTEP_DT", ts),
+        ("SIM_LOCKSTEP_ACK", 1),  # a late setpoint's re-send is answered, not applied twice (service.loop)
         ("SIM_DIST_TYPE", _DIST_TYPE[scenario.disturbance]),
         ("SIM_DIST_SCALE", scenario.disturbance_scale),
         ("SIM_DIST_UNIT", _DIST_UNIT[scenario.disturbance_unit]),
@@ -176,9 +176,9 @@ async def _prepare(session: AutopilotSession, params: list[tuple[str, float]]) -
 async def _reset_plant(session: AutopilotSession) -> None:
     """Disarm and put the plant back at SIM_INIT_* (SIM_RESET is a trigger: it reads back 0)."""
     await session.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, 0)  # HEARTBEAT may lag: always ask
-    wire = encode_param_value(session.flavour or "px4", 1, M.MAV_PARAM_TYPE_INT32)
-    session.send_to_autopilot(M.MAVLink_param_set_message(*session.target, b"SIM_RESET", wire, M.MAV_PARAM_TYPE_INT32))
-    await session.get_param("SIM_RESET")
+    # confirmed by the set's own answer: a read answers 0 whether the set arrived or not, and a lost
+    # reset flew the next variant from wherever the last one ended (CI, 12-22, 1 % loss)
+    await session.trigger_param("SIM_RESET", 1)
 
 
 async def _stream_and_engage(session: AutopilotSession, output: OutputEncoder, euler0: Vec3) -> None:

@@ -315,6 +315,26 @@ class AutopilotSession:
             raise ParamRefusedError(f"{name}: asked for {value:g}, the autopilot kept {got:g}")
         return got
 
+    async def trigger_param(self, name: str, value: float, timeout: float = 1.0, retries: int | None = None) -> None:
+        """Set a trigger parameter (one that reads back its rest value, like sim-bridge's SIM_RESET).
+
+        Sent again until the PARAM_VALUE that answers the set arrives — the trigger must be harmless to
+        repeat — so a lost PARAM_SET is not mistaken for a done one (a read would answer the rest
+        value either way). The value read back is not compared.
+        """
+        if not math.isfinite(value):
+            raise ValueError(f"{name}: {value!r} is not a finite number")
+        if name not in self._param_types:
+            await self.get_param(name, timeout, retries)
+        ptype = self._param_types[name]
+        wire = encode_param_value(self.flavour or "px4", value, ptype)
+        await self._param_request(
+            name,
+            lambda: self.send_to_autopilot(mavlink.MAVLink_param_set_message(*self.target, name.encode(), wire, ptype)),
+            timeout,
+            retries,
+        )
+
     # -- receiving ---------------------------------------------------------------------------
     def _adopt(self, msg: MAVLinkMessage) -> None:
         self.target = (msg.get_srcSystem(), msg.get_srcComponent())

@@ -7,7 +7,10 @@ this is exactly the offline zero-order-hold loop. A repeated ATTITUDE (same time
 arrives more than ``RESEND_AFTER_S`` after our last setpoint means the plant did not hear us
 (a lockstep plant repeats its state after 0.2 s of silence): the last setpoint is sent again.
 An earlier repeat crossed our setpoint in flight and is ignored — re-sending it would step a
-lockstep plant twice.
+lockstep plant twice. A setpoint that is only late (a stall longer than the plant's 0.2 s) looks
+lost too: each setpoint is therefore stamped with the time_boot_ms of the ATTITUDE it answers,
+and sim-bridge with SIM_LOCKSTEP_ACK = 1 answers a re-send of a setpoint it already applied
+without applying it again.
 """
 
 from __future__ import annotations
@@ -154,7 +157,7 @@ class ControlLoop:
         out = self._controller.step(meas, self._reference, known)
         if not out.valid:
             self._invalid += 1
-        out_msg = self._output.message(out.u, ang, round(t * 1e6), self._session.target)
+        out_msg = self._output.message(out.u, ang, t_ms * 1000, self._session.target)  # the state it answers
         self._session.send_to_autopilot(out_msg)
         self._last_sent_s = time.monotonic()
         self._last_msg = out_msg

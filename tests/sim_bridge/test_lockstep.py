@@ -71,3 +71,31 @@ def test_explicit_step_and_lockstep_dt(start_bridge: Callable[..., Bridge]) -> N
 def test_explicit_step_is_refused_in_real_time(start_bridge: Callable[..., Bridge]) -> None:
     m = gcs(start_bridge("--flavour", "px4").port)
     assert command(m, M.MAV_CMD_USER_1, 10) == M.MAV_RESULT_DENIED
+
+
+def test_a_resent_setpoint_is_answered_not_applied_with_lockstep_ack(start_bridge: Callable[..., Bridge]) -> None:
+    """SIM_LOCKSTEP_ACK = 1: a setpoint stamped with a state the plant has left is a re-send (a late
+    original crossed the plant's repeat): the plant answers it and does not step again."""
+    m = gcs(start_bridge("--flavour", "px4", "--lockstep").port)
+    set_px4_int_param(m, "SIM_LOCKSTEP_ACK", 1)
+    assert command(m, M.MAV_CMD_COMPONENT_ARM_DISARM, 1) == 0
+    while m.recv_match(blocking=False) is not None:
+        pass
+    a0: Any = recv(m, "ATTITUDE", 2.0)
+    assert a0 is not None
+
+    def send(stamp_ms: int, newer_than: int | None, wait_s: float = 2.0) -> Any:
+        m.mav.set_actuator_control_target_send(stamp_ms * 1000, 0, 1, 1, (0.2, 0.0, 0.0, 0.5, 0, 0, 0, 0))
+        return recv(m, "ATTITUDE", wait_s, lambda a: newer_than is None or a.time_boot_ms > newer_than)
+
+    a1 = send(a0.time_boot_ms, a0.time_boot_ms)  # answers the state it was computed from: applied
+    assert a1 is not None and a1.time_boot_ms - a0.time_boot_ms == 1
+    again = send(a0.time_boot_ms, None)  # the same setpoint once more: answered with the state it made
+    assert again is not None and again.time_boot_ms == a1.time_boot_ms
+    assert recv(m, "ATTITUDE", 0.5, lambda a: a.time_boot_ms > a1.time_boot_ms) is None  # and not stepped
+    a2 = send(a1.time_boot_ms, a1.time_boot_ms)  # the next sample's setpoint steps again
+    assert a2 is not None and a2.time_boot_ms - a1.time_boot_ms == 1
+    # without it (the default) every setpoint steps, whatever its stamp (clients that stamp 0 keep working)
+    set_px4_int_param(m, "SIM_LOCKSTEP_ACK", 0)
+    a3 = send(a0.time_boot_ms, a2.time_boot_ms)
+    assert a3 is not None and a3.time_boot_ms - a2.time_boot_ms == 1
