@@ -39,6 +39,7 @@ from offboard.link.mavlink import mavlink
 from offboard.link.params import ParamTable
 from sim_bridge.disturbance import Profile, constant_profile, eq30, paper_profile, zero_profile
 from sim_bridge.dynamics import QuadrotorPlant
+from sim_bridge.gyro_lowpass import GyroLowPass
 from sim_bridge.inner_loops import Gains, InnerLoops, delayed
 from sim_bridge.sensors import AttitudeSensor
 from sim_bridge.sim_params import DIST_UNITS
@@ -104,6 +105,9 @@ class Autopilot:
         self.loops = InnerLoops()
         self.plant = self._new_plant()
         self.sensor = AttitudeSensor()
+        self._gyro: GyroLowPass | None = None
+        self._gyro_rate: Vec3 | None = None
+        self._configure_gyro()
         self._configure_sensor()
         self.u_applied: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self.rate_sp: Vec3 = (0.0, 0.0, 0.0)
@@ -174,18 +178,41 @@ class Autopilot:
         unit = DIST_UNITS[int(self.params["SIM_DIST_UNIT"])]
         plant.set_disturbance(self._disturbance_profile(), unit)  # type: ignore[arg-type]
 
+    def _configure_gyro(self) -> None:
+        """SIM_GYRO_LPF_HZ: the gyro low-pass the rate loop reads and ATTITUDE reports (0: none)."""
+        hz, ts = self.params["SIM_GYRO_LPF_HZ"], self.params["SIM_TS"]
+        self._gyro_rate = None
+        self._gyro = None
+        if hz <= 0:
+            return
+        if hz >= 0.45 / ts:  # at or beyond Nyquist of the plant step: no filter at all
+            self.events.append(Event(SEV_WARNING, f"SIM: gyro low-pass {hz:g} Hz above the plant step's band: off"))
+            return
+        self._gyro = GyroLowPass(hz, ts)
+
+    @property
+    def gyro_rate(self) -> Vec3:
+        """The Euler rates as the autopilot's filtered gyro has them (the true ones without a low-pass)."""
+        return self._gyro_rate if self._gyro_rate is not None else self.euler_rate
+
+    def _sample_gyro(self) -> None:
+        if self._gyro is not None:
+            self._gyro_rate = self._gyro.step(self.euler_rate)
+
     def _configure_sensor(self) -> None:
         p = self.params
         steps = round(p["SIM_DELAY_S"] / p["SIM_TS"])
         self.sensor.configure(p["SIM_NOISE_ATT"], p["SIM_NOISE_RATE"], steps, int(p["SIM_SEED"]))
         if not self.sensor.primed:
-            self.sensor.sample(self.euler, self.euler_rate)
+            self.sensor.sample(self.euler, self.gyro_rate)
 
     def measured(self) -> tuple[Vec3, Vec3]:
         """(Euler angles, body rates) as the autopilot's estimator reports them (see sim_bridge.sensors)."""
         return self.sensor.report()
 
     def _param_changed(self, name: str, value: float) -> None:
+        if name in ("SIM_GYRO_LPF_HZ", "SIM_TS"):
+            self._configure_gyro()
         if name in ("SIM_NOISE_ATT", "SIM_NOISE_RATE", "SIM_DELAY_S", "SIM_SEED", "SIM_TS"):
             self._configure_sensor()
         if name.startswith("SIM_DIST_"):
@@ -221,6 +248,7 @@ class Autopilot:
         self.plant = self._new_plant()
         self.plant.t_s = t
         self._reset_loops()
+        self._configure_gyro()
         self.sensor.reset()
         self._configure_sensor()
 
@@ -484,7 +512,7 @@ class Autopilot:
             self._u1 = self._climb_to_u1(climb)
             self.thrust_sp = self._u1 / (self.vehicle.m_kg * self.vehicle.g_m_s2) * self.hover_thrust
         self._moments = self.loops.rates_to_moments(
-            self.rate_sp, self.euler, self.euler_rate, dt_inner, gains, inertia, arm
+            self.rate_sp, self.euler, self.gyro_rate, dt_inner, gains, inertia, arm
         )
 
     def step(self, dt: float, now: float) -> None:
@@ -493,7 +521,8 @@ class Autopilot:
         if not self.armed:
             self.plant.t_s += dt
             self.u_applied = (0.0, 0.0, 0.0, 0.0)
-            self.sensor.sample(self.euler, self.euler_rate)  # sensors work on the stand too
+            self._sample_gyro()
+            self.sensor.sample(self.euler, self.gyro_rate)  # sensors work on the stand too
             return
         inner_dt = 1.0 / self.params["SIM_INNER_HZ"]
         self._inner_accum += dt
@@ -509,7 +538,8 @@ class Autopilot:
             self.armed = False
             self.reset()
             return
-        self.sensor.sample(self.euler, self.euler_rate)
+        self._sample_gyro()
+        self.sensor.sample(self.euler, self.gyro_rate)
 
     def _land_detector(self, now: float) -> None:
         """In LAND, on the ground for LAND_DISARM_S: disarm, as PX4 (COM_DISARM_LAND) and ArduPilot do."""

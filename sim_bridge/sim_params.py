@@ -100,6 +100,9 @@ def build_param_table(pset: ParamSet, flavour: Flavour, defaults: dict[str, floa
             "SIM_ARM_DELAY", 0.0, 0.0, 600.0, description="arming refused until this long after boot, s (EKF/GPS)"
         ),
         ParamSpec("SIM_RESET", 0, 0, 1, "int32", "set 1 (disarmed) to reset the plant to SIM_INIT_*"),
+        ParamSpec("SIM_GYRO_LPF_HZ", 0.0, 0.0, 200.0,
+                  description="gyro low-pass (2nd-order Butterworth) the rate loop reads and ATTITUDE reports, Hz; "
+                  "0 off (ArduCopter INS_GYRO_FILTER 20, PX4 IMU_GYRO_CUTOFF 40)"),
         ParamSpec("SIM_NOISE_ATT", 0.0, 0.0, 10.0, description="reported Euler-angle noise, deg (1 sigma)"),
         ParamSpec("SIM_NOISE_RATE", 0.0, 0.0, 100.0, description="reported body-rate noise, deg/s (1 sigma)"),
         ParamSpec("SIM_DELAY_S", 0.0, 0.0, 0.2, description="attitude report latency, s (whole plant steps)"),
@@ -150,6 +153,11 @@ def build_param_table(pset: ParamSet, flavour: Flavour, defaults: dict[str, floa
             hz = value if name == "SIM_INNER_HZ" else table["SIM_INNER_HZ"]
             if hz * ts > 1.0 + 1e-9:
                 return f"inner loop {hz:g} Hz faster than the plant step {ts:g} s"
+        if name in {"SIM_GYRO_LPF_HZ", "SIM_TS"}:
+            ts = value if name == "SIM_TS" else table["SIM_TS"]
+            lpf = value if name == "SIM_GYRO_LPF_HZ" else table["SIM_GYRO_LPF_HZ"]
+            if lpf * ts >= 0.45:
+                return f"gyro low-pass {lpf:g} Hz beyond the plant step's band ({0.45 / ts:g} Hz at {ts:g} s)"
         return None
 
     table = ParamTable(specs, flavour, validate)

@@ -54,6 +54,8 @@ def test_exit_codes_come_from_one_tree() -> None:
         (["run", "--ref-deg", "60", "0", "0"], 2, "exceeds the envelope"),
         (["run", "--params", "/nonexistent.toml"], 2, "no parameter file"),
         (["run", "--connect", "/dev/nonexistent-tty,57600"], 2, "serial port /dev/nonexistent-tty"),
+        (["identify", "--still-check", "0.5"], 2, "--still-check needs at least 1 s"),
+        (["identify", "--still-check", "-3"], 2, "must be >= 0"),
     ],
 )
 def test_usage_errors(args: list[str], code: int, needle: str) -> None:

@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from offboard.cli.common import Subparsers, positive_float
+from offboard.cli.common import Subparsers, nonnegative_float, positive_float
 from offboard.cli.vehicle import add_vehicle_args, go_realtime, parse_axes, run_config
 from offboard.errors import UsageError
 
@@ -37,6 +37,9 @@ def add_parser(sub: Subparsers) -> None:
                        help="print the fits and the design chosen as JSON, alone on stdout (the rest goes to stderr)")
     ident.add_argument("--min-vaf", type=positive_float, default=0.9,
                        help="refuse a fit whose variance accounted for on the check doublets is below this")
+    ident.add_argument("--still-check", type=nonnegative_float, default=5.0, metavar="SECONDS",
+                       help="fly the chosen design in still air this long with its NDO and as long without, and "
+                       "slow an observer that holds worse than none (default 5; 0 skips the check)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -54,12 +57,15 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--amplitude {amp:g} deg exceeds the tilt limit")
     if not 0.0 < args.min_vaf < 1.0:
         raise UsageError("--min-vaf must be in (0, 1)")
+    if 0.0 < args.still_check < 1.0:
+        raise UsageError("--still-check needs at least 1 s per window (0 skips the check)")
     cfg = IdentifyConfig(
         run=replace(run_cfg, axes=(True, True, True), persist=False),
         axes=axes,
         amplitude=math.radians(amp),
         out=args.out or Path(f"identified-{run_cfg.output}.toml"),
         min_vaf=args.min_vaf,
+        still_s=args.still_check,
     )
     go_realtime(args)
     if not args.json:

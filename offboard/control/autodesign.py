@@ -51,6 +51,7 @@ __all__ = [
     "choose_axis",
     "combine",
     "ndo_ratio",
+    "slowed_observer",
     "slower",
 ]
 
@@ -241,6 +242,21 @@ def choose_axis(loop: AxisLoop, base: DesignSpec, ts_s: float,
         f"no design on the ladder ({ladder[0]:g} … {ladder[-1]:g} rad/s) has margin on this loop "
         f"({_describe(loop)}): {rejected[-1] if rejected else 'empty ladder'}"
     )
+
+
+def slowed_observer(choice: Choice, loop: AxisLoop, base: DesignSpec, ts_s: float, factor: float) -> Choice:
+    """``choice`` with its NDO ratio × ``factor`` (same closed loop and model), checked like a rung; the
+    still-air check (:mod:`.still_air`) asks for it when the observer flew worse than none. DesignError if
+    the ratio would leave :data:`NDO_RATIO_RANGE` or the slower observer is not kept."""
+    ratio = float(f"{choice.ndo_ratio * factor:.2g}")  # two significant figures, like ndo_ratio()
+    if not NDO_RATIO_RANGE[0] <= ratio < choice.ndo_ratio:
+        raise DesignError(f"the observer cannot be slowed below NDO x{choice.ndo_ratio:g}")
+    omega = choice.bandwidth_rad_s
+    design = design_controller(candidate_spec(base, omega, ratio, ts_s))
+    why = _kept(design, loop, ts_s, choice.predicted_samples, choice.checked_delay_samples - choice.predicted_samples)
+    if why is not None:
+        raise DesignError(f"-{omega:g} rad/s with NDO x{ratio:g}: {why}")
+    return replace(choice, ndo_ratio=ratio, design=design, predicted_command_noise=_noise(loop, ratio, omega, ts_s))
 
 
 def _describe(loop: AxisLoop) -> str:

@@ -168,6 +168,9 @@ class FlightLoop:
         self._staged: tuple[OutputSetup, Callable[[AttitudeController], AttitudeController]] | None = None
         self.retunes = 0
         self.oscillation = OscillationWatch()  # every axis, yaw included: a limit cycle is a trip
+        # each controlled sample's error of the autopilot's ATTITUDE (reference − angle, rad; yaw wrapped),
+        # for a mission that measures the hold (identify's still-air check)
+        self.error_tap: Callable[[int, Vec3], None] | None = None
 
     # -- supervisor's side ------------------------------------------------------------------
     def take_control(self, climb_to_m: float | None = None) -> None:
@@ -324,6 +327,9 @@ class FlightLoop:
             self._trip(osc.describe())
         st.controlled += 1
         self._send_u(u, euler, now_s, t_ms)
+        if self.error_tap is not None:
+            yaw_err = math.remainder(ref[2] - euler[2], 2.0 * math.pi)
+            self.error_tap(t_ms, (ref[0] - euler[0], ref[1] - euler[1], yaw_err))
         sink = self.telemetry
         if sink is not None and sink.due(t_ms):
             t2 = self.controller.ts_s ** 2

@@ -16,6 +16,10 @@ The identified delays become ``[inner_loop] delay_s`` (roll and pitch: the longe
 axis; an axis not identified keeps the base design's values. The poles are chosen for what was measured,
 roll and pitch together and yaw apart (:mod:`offboard.control.autodesign`, D17): the file's ``[design]`` and
 ``[design.yaw]``, with the reason under ``[identification.design]``; no design with margin, nothing written.
+Then, still airborne, the design is flown in still air with its NDO and without it (``--still-check``
+seconds each; :mod:`offboard.control.still_air`): an observer that makes the hold worse than none is slowed and
+flown again — the fit's margins cannot see what the fit leaves out (ArduCopter's gyro low-pass). The tries are
+recorded under ``[[identification.still_air]]``.
 """
 
 from __future__ import annotations
@@ -23,23 +27,28 @@ from __future__ import annotations
 import asyncio
 import datetime as dt
 import math
+import multiprocessing
 import os
 import time
 import tomllib
 from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import tomli_w
 
-from offboard.control.autodesign import AxisLoop, Choice, choose_axis, slower
+from offboard.control.autodesign import AxisLoop, Choice, choose_axis, slowed_observer, slower
 from offboard.control.errors import DesignError
 from offboard.control.identify import LoopFit, fit_first_order, fit_second_order
+from offboard.control.model import Vec3
 from offboard.control.params import ParamSet, parse_param_set, resolve_param_path
+from offboard.control.still_air import BACKOFF, MAX_TRIES, Hold, StillAirTry, hold_of
 from offboard.errors import IdentificationError, UsageError
 from offboard.service.flight import Excitation, ExcitationLog
 from offboard.service.gyro_filter import read_gyro_lowpass
+from offboard.service.modes import flight_controller
 from offboard.service.supervisor import RunConfig, Supervisor
 
 __all__ = ["IdentifyConfig", "doublets", "run_identification"]
@@ -57,6 +66,7 @@ class IdentifyConfig:
     amplitude: float = math.radians(10.0)  # rates: rad/s; attitude: rad
     out: Path = Path("identified.toml")
     min_vaf: float = 0.9
+    still_s: float = 5.0  # each still-air window of the check (with the NDO, then without); 0: no check
 
 
 def doublets(amplitude: float) -> tuple[Excitation, float, float]:
@@ -145,14 +155,18 @@ def _loop(output: str, fits: dict[int, LoopFit], base: ParamSet, axis: int) -> A
                     zeta=fit.zeta, residual=0.0 if math.isnan(fit.residual_rms) else fit.residual_rms)
 
 
+def design_loops(base: ParamSet, output: str, fits: dict[int, LoopFit]) -> dict[str, AxisLoop]:
+    """The loops the designs are chosen for: roll and pitch's (the slower of the two) and yaw's."""
+    return {"roll_pitch": slower(_loop(output, fits, base, 0), _loop(output, fits, base, 1)),
+            "yaw": _loop(output, fits, base, 2)}
+
+
 def choose_designs(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: float) -> dict[str, Choice]:
     """Roll and pitch's design (for the slower of the two) and yaw's, chosen for the identified loops at the rate
     measured (:mod:`offboard.control.autodesign`); IdentificationError if either has no design with margin."""
     ts = 1.0 / rate_hz
-    tilt = slower(_loop(output, fits, base, 0), _loop(output, fits, base, 1))
-    yaw = _loop(output, fits, base, 2)
     out: dict[str, Choice] = {}
-    for name, loop in (("roll_pitch", tilt), ("yaw", yaw)):
+    for name, loop in design_loops(base, output, fits).items():
         try:
             out[name] = choose_axis(loop, base.design_spec, ts)
         except DesignError as exc:
@@ -162,7 +176,8 @@ def choose_designs(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_h
 
 def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: float, flavour: str,
                 out: Path, choices: dict[str, Choice] | None = None, *,
-                gyro_lowpass_hz: float | None = None) -> dict[str, Any]:
+                gyro_lowpass_hz: float | None = None,
+                still_air: list[StillAirTry] | None = None) -> dict[str, Any]:
     """The base file's TOML with the identified inner loop, the design chosen for it per axis group (D17) and
     the record of the fits and the choice (validated)."""
     src = resolve_param_path(base.name) if base.path is None else base.path
@@ -221,6 +236,8 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
             entry |= {"omega_n_rad_s": round(f.omega_n_rad_s, 4), "zeta": round(f.zeta, 4)}
         record[AXES[axis]] = entry
     record["design"] = {name: c.record() for name, c in choices.items()}
+    if still_air:  # the designs flown in still air, in order; the last is the one written (still_air.py)
+        record["still_air"] = [t.record() for t in still_air]
     raw["identification"] = record
     parse_param_set(raw, out)  # the core's checks: a design that cannot fly is not written
     return raw
@@ -238,26 +255,105 @@ def _write_atomically(path: Path, data: dict[str, Any]) -> None:
         raise UsageError(f"cannot write {path}: {exc.strerror}") from None
 
 
-def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Supervisor], int],
-                       report: Callable[[dict[str, Any]], None] | None = None) -> int:
-    """Fly the excitation (through ``serve``, the process's signal-handling runner), fit, choose the design,
-    write the file; ``report`` gets the fits and the choice as plain data (``--json``)."""
-    if cfg.run.output not in ("rates", "attitude"):
-        raise UsageError("offboard identify flies --output rates or attitude (the loops under them)")
-    logs: dict[int, tuple[ExcitationLog, float]] = {}
+STILL_SETTLE_S = 1.0  # after each switch (design, NDO off), before a still-air window counts
 
-    lowpass: list[float | None] = [None]
 
-    async def mission(sup: Supervisor) -> None:
-        assert sup.spec is not None
-        lowpass[0] = await read_gyro_lowpass(sup.session, sup.spec.name)  # recorded with the fit (gyro_filter.py)
-        await _excite(sup, cfg, logs)
+async def _hold(sup: Supervisor, seconds: float) -> Hold:
+    """The hold's errors over ``seconds`` of the autopilot's clock, after :data:`STILL_SETTLE_S`."""
+    loop = sup.loop
+    assert loop is not None
+    errors: list[Vec3] = []
+    start: list[int] = []
+    done = asyncio.Event()
 
-    sup = Supervisor(pset, cfg.run, mission=mission)
-    code = serve(sup)
-    if code != 0 or len(logs) != len(cfg.axes):
-        raise IdentificationError("stopped before every axis was flown: nothing written")
-    fits = {axis: _fit(cfg.run.output, log, split) for axis, (log, split) in logs.items()}
+    def tap(t_ms: int, err: Vec3) -> None:
+        if not start:
+            start.append(t_ms)
+        age_s = (t_ms - start[0]) / 1000.0
+        if age_s >= STILL_SETTLE_S + seconds:
+            done.set()
+        elif age_s >= STILL_SETTLE_S:
+            errors.append(err)
+
+    loop.error_tap = tap
+    try:
+        deadline = time.monotonic() + 3.0 * (STILL_SETTLE_S + seconds) + 5.0  # a SITL slower than real time
+        while not done.is_set():
+            sup.mission_check()
+            if time.monotonic() > deadline:
+                raise IdentificationError("the still-air check did not finish (is ATTITUDE streaming?)")
+            await asyncio.sleep(0.05)
+    finally:
+        loop.error_tap = None
+    return hold_of(errors)
+
+
+async def _fly_still(sup: Supervisor, flown: ParamSet, chosen: dict[str, Choice], seconds: float) -> StillAirTry:
+    """Fly ``flown`` (the file as it would be written) in still air with its NDO, then without it. Applied like a
+    ground station's parameter sets: checked, bumpless, and served (the table shows what flies)."""
+    loop, live = sup.loop, sup.live
+    assert loop is not None and live is not None
+    _, ctl = flight_controller(flown, sup.config.output, loop.controller.ts_s, loop.vertical.hover_thrust)
+    tuner = sup.tuner_for(flown, ctl.design)
+    live.apply(tuner.build(tuner.flown))
+    live.replace_tuner(tuner)
+    with_ndo = await _hold(sup, seconds)
+    tuner.apply_all({"NDO_ON": 0})
+    without = await _hold(sup, seconds)
+    tilt, yaw = chosen["roll_pitch"], chosen["yaw"]
+    return StillAirTry(-tilt.ndo_ratio * tilt.bandwidth_rad_s, -yaw.ndo_ratio * yaw.bandwidth_rad_s, with_ndo, without)
+
+
+def _describe_try(t: StillAirTry) -> str:
+    r = t.record()
+    return (f"still air, NDO {r['ndo_pole_rad_s']:g} / yaw {r['yaw_ndo_pole_rad_s']:g} rad/s: tilt RMS "
+            f"{r['tilt_rms_deg']:.4f} deg ({r['tilt_rms_no_ndo_deg']:.4f} without the NDO), yaw "
+            f"{r['yaw_rms_deg']:.4f} deg ({r['yaw_rms_no_ndo_deg']:.4f}): {r['verdict']}")
+
+
+async def _still_air_check(sup: Supervisor, cfg: IdentifyConfig, fits: dict[int, LoopFit],
+                           chosen: dict[str, Choice], lowpass_hz: float | None,
+                           pool: ProcessPoolExecutor) -> list[StillAirTry]:
+    """Fly the chosen design in still air, with and without its NDO; slow an observer that flew worse than none
+    and fly again (:mod:`offboard.control.still_air`). ``chosen`` ends as the design to write; the margin
+    checks of a slower observer run in ``pool``, off the control loop's event loop."""
+    assert sup.spec is not None and sup.measured_rate_hz is not None
+    base, rate, output = sup.pset, sup.measured_rate_hz, cfg.run.output
+    loops = design_loops(base, output, fits)
+    tries: list[StillAirTry] = []
+    for _ in range(MAX_TRIES):
+        raw = design_file(base, output, fits, rate, sup.spec.name, cfg.out, chosen, gyro_lowpass_hz=lowpass_hz)
+        print(f"flying the design in still air: {cfg.still_s:g} s with the NDO, {cfg.still_s:g} s without",
+              flush=True)
+        t = await _fly_still(sup, parse_param_set(raw, cfg.out), chosen, cfg.still_s)
+        tries.append(t)
+        print(_describe_try(t), flush=True)
+        if not (t.tilt_worse or t.yaw_worse):
+            return tries
+        for name, worse in (("roll_pitch", t.tilt_worse), ("yaw", t.yaw_worse)):
+            if not worse:
+                continue
+            try:
+                chosen[name] = await asyncio.get_running_loop().run_in_executor(
+                    pool, slowed_observer, chosen[name], loops[name], base.design_spec, 1.0 / rate, BACKOFF)
+            except DesignError as exc:
+                raise IdentificationError(
+                    f"{name.replace('_', ' and ')}: the observer flew worse than none in still air and {exc}: "
+                    "nothing written"
+                ) from None
+    raise IdentificationError(
+        f"the observer flew worse than none in still air with each of {MAX_TRIES} designs (the last: "
+        f"{_describe_try(tries[-1])}): nothing written; fly calmer air, or --still-check 0 to skip the check"
+    )
+
+
+def fits_of(output: str, logs: dict[int, tuple[ExcitationLog, float]]) -> dict[int, LoopFit]:
+    """Each axis' fit (seconds of CPU: the mission runs it in a worker process)."""
+    return {axis: _fit(output, log, split) for axis, (log, split) in logs.items()}
+
+
+def _check_fits(cfg: IdentifyConfig, fits: dict[int, LoopFit]) -> None:
+    """Print each axis' fit; IdentificationError if any is too poor."""
     for axis, f in fits.items():
         print(_describe(axis, f), flush=True)
         if abs(f.gain - 1.0) > 0.1:
@@ -269,15 +365,67 @@ def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Sup
             f"fit too poor on {', '.join(poor)} (VAF on the check doublets < {cfg.min_vaf:g}): nothing written; "
             "fly calmer air, a larger --amplitude, or check the output mode"
         )
-    assert sup.spec is not None and sup.measured_rate_hz is not None
-    base = sup.pset  # no --params: the autopilot's own preset, picked at the handshake, is the file's base
-    choices = choose_designs(base, cfg.run.output, fits, sup.measured_rate_hz)
+
+
+def _print_choices(choices: dict[str, Choice]) -> None:
     for name, c in choices.items():
         print(f"design {name.replace('_', ' and ')}: closed loop -{c.bandwidth_rad_s:g} rad/s (double), model "
               f"-{2 * c.bandwidth_rad_s:g}, NDO -{c.ndo_ratio * c.bandwidth_rad_s:g}; margin to "
               f"{c.checked_delay_samples} samples of delay ({len(c.rejected)} faster refused)", flush=True)
-    data = design_file(base, cfg.run.output, fits, sup.measured_rate_hz, sup.spec.name, cfg.out, choices,
-                       gyro_lowpass_hz=lowpass[0])
+
+
+def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Supervisor], int],
+                       report: Callable[[dict[str, Any]], None] | None = None) -> int:
+    """Fly the excitation (through ``serve``, the process's signal-handling runner), fit, choose the design, fly
+    it in still air with and without its NDO (``cfg.still_s`` > 0), write the file; ``report`` gets the fits
+    and the choice as plain data (``--json``)."""
+    if cfg.run.output not in ("rates", "attitude"):
+        raise UsageError("offboard identify flies --output rates or attitude (the loops under them)")
+    logs: dict[int, tuple[ExcitationLog, float]] = {}
+    fits: dict[int, LoopFit] = {}
+    chosen: dict[str, Choice] = {}
+    tries: list[StillAirTry] = []
+    lowpass: list[float | None] = [None]
+
+    async def mission(sup: Supervisor) -> None:
+        assert sup.spec is not None and sup.measured_rate_hz is not None
+        lowpass[0] = await read_gyro_lowpass(sup.session, sup.spec.name)  # recorded with the fit (gyro_filter.py)
+        await _excite(sup, cfg, logs)
+        if len(logs) != len(cfg.axes):
+            return
+        # the autopilot holds the vehicle while the design is computed: the base design flies only the
+        # doublets' rests, as before (a base far off the vehicle — the bridge with a 100 ms delay — rang into
+        # an oscillation in the seconds the computation takes)
+        held = await sup.pause("computing the design")
+        # the fits and the margin checks take seconds of CPU: in another process, so this one keeps the
+        # link (heartbeats, standby setpoints) alive meanwhile (1.5 s per fit, 5 s of checks on 2 cores)
+        run = asyncio.get_running_loop().run_in_executor
+        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+            fits.update(await run(pool, fits_of, cfg.run.output, logs))
+            _check_fits(cfg, fits)
+            # no --params: the autopilot's own preset, picked at the handshake, is the file's base
+            chosen.update(await run(pool, choose_designs, sup.pset, cfg.run.output, fits, sup.measured_rate_hz))
+            _print_choices(chosen)
+            if sup.stop_requested:
+                raise IdentificationError("stopped before the end: nothing written")
+            if cfg.still_s <= 0:
+                return
+            why_not = await sup.resume_control(held)
+            if why_not is not None:
+                print(f"still-air check skipped: {why_not}; fly the file with offboard run and compare NDO_ON 1 "
+                      "and 0 in still air before you rely on it", flush=True)
+                return
+            tries.extend(await _still_air_check(sup, cfg, fits, chosen, lowpass[0], pool))
+
+    sup = Supervisor(pset, cfg.run, mission=mission)
+    code = serve(sup)
+    if code != 0 or len(logs) != len(cfg.axes) or not chosen:
+        raise IdentificationError("stopped before every axis was flown: nothing written")
+    assert sup.spec is not None and sup.measured_rate_hz is not None
+    if len(tries) > 1:  # an observer was slowed: what is written
+        _print_choices(chosen)
+    data = design_file(sup.pset, cfg.run.output, fits, sup.measured_rate_hz, sup.spec.name, cfg.out, chosen,
+                       gyro_lowpass_hz=lowpass[0], still_air=tries)
     _write_atomically(cfg.out, data)
     if report is not None:
         report({"file": str(cfg.out), "output": cfg.run.output, "identification": data["identification"],

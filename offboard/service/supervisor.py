@@ -37,6 +37,7 @@ from collections.abc import Awaitable, Callable
 
 from offboard.control.baseline import p_gains
 from offboard.control.controller import AttitudeController
+from offboard.control.design import AxisDesigns, ControllerDesign
 from offboard.control.model import Vec3
 from offboard.control.params import ParamSet, load_param_set
 from offboard.errors import ConfigurationError, HandBackError, IdentificationError
@@ -269,22 +270,7 @@ class Supervisor:
         assert loop is not None and spec is not None
         self.telemetry = Telemetry(self.session.send, cfg.telemetry_hz, named_groups=cfg.telemetry_names)
         loop.telemetry = self.telemetry
-        tuner = Tuner(
-            self.pset,
-            loop.controller.design,
-            ts_s=loop.controller.ts_s,
-            output=cfg.output,
-            flavour=spec.name,
-            hover_thrust=loop.vertical.hover_thrust,
-            envelope=cfg.envelope,
-            stale_s=cfg.stale_s,
-            rate_hz=self.measured_rate_hz or 1.0 / loop.controller.ts_s,
-            in_control=lambda: loop.in_control,
-            telemetry_hz=cfg.telemetry_hz,
-            law=cfg.law,
-            p_gain=self.p_gain,
-            initial=None if cfg.ndo else {"NDO_ON": 0.0},
-        )
+        tuner = self.tuner_for(self.pset, loop.controller.design)
         store = TuneStore(self.pset, cfg.tune_state) if cfg.persist else None
         self.live = live = LiveParams(
             self.session, loop, tuner, compid=self.session.link.codec.mav.srcComponent, telemetry=self.telemetry,
@@ -313,6 +299,27 @@ class Supervisor:
         elif stored:
             print(f"{len(stored)} tuned value(s) in {store.path} not applied (--resume-params applies them)",
                   flush=True)
+
+    def tuner_for(self, pset: ParamSet, design: ControllerDesign | AxisDesigns) -> Tuner:
+        """The live parameter table for ``pset`` flying ``design`` at the loop's sampling time."""
+        loop, spec, cfg = self.loop, self.spec, self.config
+        assert loop is not None and spec is not None
+        return Tuner(
+            pset,
+            design,
+            ts_s=loop.controller.ts_s,
+            output=cfg.output,
+            flavour=spec.name,
+            hover_thrust=loop.vertical.hover_thrust,
+            envelope=cfg.envelope,
+            stale_s=cfg.stale_s,
+            rate_hz=self.measured_rate_hz or 1.0 / loop.controller.ts_s,
+            in_control=lambda: loop.in_control,
+            telemetry_hz=cfg.telemetry_hz,
+            law=cfg.law,
+            p_gain=self.p_gain,
+            initial=None if cfg.ndo else {"NDO_ON": 0.0},
+        )
 
     def _applied(self, applied: Applied) -> None:
         self.stale_s = applied.stale_s
@@ -350,6 +357,31 @@ class Supervisor:
     async def _engage(self) -> None:
         assert self.spec is not None and self.loop is not None
         self._take_control(await engage(self.session, self.spec, self.loop, self.config, self._stop))
+
+    async def pause(self, reason: str) -> str | None:
+        """A mission's pause: hand the vehicle back to its hold mode (the autopilot holds it while the mission
+        computes); the mode it was handed back to, None if no hold mode was confirmed."""
+        assert self.loop is not None
+        confirmed = await self._hand_back(reason, automatic=False)
+        return self.session.mode if confirmed else None
+
+    async def resume_control(self, held_mode: str | None) -> str | None:
+        """Take control again after :meth:`pause`, the way this flight began (``--engage``: switch to the
+        external mode; no arming, no take-off). None when done, else why not: the pilot attached us (we do
+        not switch modes for them), the vehicle left the hold mode it was handed to, or it is disarmed."""
+        assert self.spec is not None and self.loop is not None
+        s = self.session
+        if not self.config.engage:
+            return "the pilot attached this flight (no --engage): the service does not switch modes itself"
+        if held_mode is None or s.mode != held_mode or not s.armed:
+            return f"the vehicle left the hold it was handed to ({s.mode}, {'armed' if s.armed else 'disarmed'})"
+        cfg = dataclasses.replace(self.config, takeoff_m=None, arm=False)
+        self._take_control(await engage(s, self.spec, self.loop, cfg, self._stop))
+        return None
+
+    @property
+    def stop_requested(self) -> bool:
+        return self._stop.is_set()
 
     def _take_control(self, climb_to_m: float | None = None) -> None:
         assert self.loop is not None

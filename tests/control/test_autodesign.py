@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -49,3 +50,24 @@ def test_the_noise_prediction_is_what_the_observer_does_to_white_noise() -> None
             ndo.record((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), (0.0, 0.0, 0.0))
         measured = float(np.std(est[2000:]))
         assert abs(measured / math.sqrt(gain / (2.0 - gain)) - 1.0) < 0.05, (gain, measured)
+
+
+def test_a_slowed_observer_keeps_the_loop_and_is_checked_like_a_rung() -> None:
+    """The still-air check's back-off: the same closed loop and model, the NDO ratio × the factor (two figures),
+    kept by the same margin checks; below the ratio range it is refused."""
+    from offboard.control.autodesign import choose_axis, slowed_observer
+    from offboard.control.errors import DesignError
+    from offboard.control.params import load_param_set
+
+    base = load_param_set("rates_ardupilot").design_spec
+    loop = AxisLoop("rates", 0.026, 1.0, tau_s=0.015, residual=0.002)
+    c = choose_axis(loop, base, 0.01)
+    s = slowed_observer(c, loop, base, 0.01, 0.6)
+    assert s.bandwidth_rad_s == c.bandwidth_rad_s and s.ndo_ratio == pytest.approx(float(f"{c.ndo_ratio * 0.6:.2g}"))
+    assert s.design.closed_loop_poles == c.design.closed_loop_poles
+    assert s.design.spec.ndo_gain < c.design.spec.ndo_gain  # a slower observer: a smaller L per sample
+    low = c
+    with pytest.raises(DesignError, match="cannot be slowed"):
+        for _ in range(40):
+            low = slowed_observer(low, loop, base, 0.01, 0.6)
+    assert low.ndo_ratio >= NDO_RATIO_RANGE[0]

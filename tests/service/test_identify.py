@@ -60,6 +60,12 @@ def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_
     assert fit["tau_s"] == pytest.approx(expected, rel=0.12), (fit, expected)
     assert fit["vaf_check"] >= 0.97 and fit["gain"] == pytest.approx(1.0, abs=0.08)
     assert raw["inner_loop"]["tau_s"][0] == fit["tau_s"]
+    # the design was flown in still air with its NDO and without before it was written (the bridge
+    # without noise holds still: nothing to slow)
+    (still,) = raw["identification"]["still_air"]
+    assert still["verdict"] == "kept" and still["samples"] >= 450  # 5 s of 100 Hz
+    assert still["ndo_pole_rad_s"] == raw["design"]["ndo_pole_rad_s"]
+    assert "flying the design in still air: 5 s with the NDO, 5 s without" in output
     pset = load_param_set(out)  # the core's checks pass
     assert pset.inner_loop.tau_s[0] == pytest.approx(fit["tau_s"])
     v.wait_mode("LOITER")
@@ -93,6 +99,34 @@ def test_identify_per_axis_with_gyro_noise_finds_a_yaw_loop_tuned_apart(
     tau = load_param_set(out).inner_loop.tau_s
     assert tau[2] > 1.8 * tau[0]  # the yaw loop is flown as the slower loop it is
     assert tau[1] == load_param_set("rates").inner_loop.tau_s[1]  # pitch not identified: the base design's
+
+
+@pytest.mark.long
+def test_an_observer_the_fit_cannot_see_oscillate_is_slowed_in_flight(
+    vehicle: Callable[..., Vehicle], tmp_path: Path
+) -> None:
+    """ArduCopter's case on the bridge: a fast rate loop (SIM_RATE_P 120) behind a 20 Hz gyro low-pass, which the
+    first-order fit folds into τ and the delay. The margin checks keep yaw's NDO at 5× its loop; flown in still
+    air it holds yaw an order of magnitude worse than without it. identify slows it (×0.6 a try) until it is not
+    worse, and writes that; the tries are in the file, the first one worse."""
+    v = vehicle("--flavour", "px4")
+    for name, value in (("SIM_RATE_P", 120.0), ("SIM_RATE_I", 60.0), ("SIM_GYRO_LPF_HZ", 20.0),
+                        ("SIM_NOISE_RATE", 0.05)):
+        set_bridge_param(v, name, value)
+    out = tmp_path / "lpf.toml"
+    output = identify(v, out, "--amplitude", "10")
+    raw = tomllib.loads(out.read_text())
+    tries = raw["identification"]["still_air"]
+    assert len(tries) >= 2, output
+    first, last = tries[0], tries[-1]
+    assert "yaw observer worse than none" in first["verdict"], first
+    assert first["yaw_rms_deg"] > 5 * first["yaw_rms_no_ndo_deg"]  # not noise: an oscillation
+    assert last["verdict"] == "kept" and last["yaw_rms_deg"] < 1.5 * last["yaw_rms_no_ndo_deg"] + 0.005, last
+    written = raw["design"]["yaw"]["ndo_pole_rad_s"]
+    assert written == last["yaw_ndo_pole_rad_s"] and written > first["yaw_ndo_pole_rad_s"]  # slower (less negative)
+    chosen = raw["identification"]["design"]["yaw"]["ndo_pole_rad_s"]
+    assert chosen == written  # the record says what was written
+    load_param_set(out)
 
 
 @pytest.mark.long
