@@ -10,8 +10,6 @@ per plant step and axis.
 
 from __future__ import annotations
 
-from scipy import signal
-
 from offboard.control.model import Vec3
 
 __all__ = ["GyroLowPass"]
@@ -26,6 +24,8 @@ class GyroLowPass:
         fs = 1.0 / dt_s
         if not 0.0 < cutoff_hz < 0.5 * fs:
             raise ValueError(f"gyro low-pass {cutoff_hz:g} Hz must be in (0, {0.5 * fs:g}) Hz at a {dt_s:g} s step")
+        from scipy import signal  # here, not at the top: importing scipy.signal costs every bridge ~1 s at start
+
         b, a = signal.butter(2, cutoff_hz, fs=fs)
         self._b = (float(b[0]), float(b[1]), float(b[2]))
         self._a = (float(a[1]), float(a[2]))

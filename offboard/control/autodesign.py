@@ -12,7 +12,7 @@ poles the paper leaves to the designer (closed loop, model A(z), NDO) for what w
   – the loop's τ (or 1/ω_n) 30 % faster and 40 % slower than identified;
   – the identified gain K (rates: the model carries it; ArduCopter's yaw answered 1.5–1.8×) and K = 1.
 * The NDO's pole is capped by the noise the fit left: the observer turns a rate residual σ_r (rad/s) into a
-  command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r in [0.02, 5] whose
+  command noise of about σ_r·(τ/T)·√(L/(2−L)) (L = 1 − e^{−rωT}: its gain); the fastest r in [0.02, 10] whose
   predicted command noise is at most σ_r itself is taken (the observer may add at most the noise the command
   already carries): the bound solved for L (:func:`ndo_ratio`). PX4 SIH showed why (2026-12-21): yaw's τ is
   42 samples, and with r = 5 the observer made its hover 4× noisier than without it (yaw RMS 0.11° against
@@ -25,6 +25,9 @@ poles the paper leaves to the designer (closed loop, model A(z), NDO) for what w
   15 points more than the same design does on its ideal loop (no delay, K = 1; the matched design's own is
   ~24 %), NDO on and off: a stable loop can still ring, and this keeps the damping the design was stated with.
 * The fastest ω on the ladder that is kept wins; none kept → :class:`DesignError` (identify writes nothing).
+* What the fit leaves out these checks cannot see: identify then flies the design in still air with and
+  without its NDO and slows an observer that holds worse than none (:mod:`.still_air`, D19). The ratio's cap
+  was 5 until that check existed; ArduCopter's noise rule allows 8.8, and its 20 Hz gyro filter does not.
 
 Roll and pitch share one design, chosen for the slower of the two (their loops differ by < 10 % on PX4 and
 ArduPilot); yaw is chosen apart (D16).
@@ -56,7 +59,7 @@ __all__ = [
 ]
 
 LADDER_RAD_S = (16.0, 12.0, 10.0, 8.0, 6.0, 5.0, 4.0, 3.0, 2.5, 2.0, 1.5, 1.2, 1.0, 0.8, 0.6, 0.5)
-NDO_RATIO_RANGE = (0.02, 5.0)  # the NDO pole is r·ω with r in this range
+NDO_RATIO_RANGE = (0.02, 10.0)  # the NDO pole is r·ω with r in this range (5 before the still-air check, D19)
 TAU_SPREAD = (0.7, 1.0, 1.4)
 DELAY_MARGIN_FRACTION = 0.5
 NOISE_RATIO = 1.0

@@ -11,7 +11,8 @@ when its RMS error exceeds :data:`WORSE_RATIO` × the RMS without it **and** by 
 The ratio leaves room for run-to-run spread (PX4 SIH's still-air tilt differs ~10 % between runs of the same
 design; the shipped PX4 observer costs 1.2–1.3×, ArduCopter's 1.1×), the floor for errors at the estimator's
 resolution. A group found worse gets its observer slowed by :data:`BACKOFF` and is flown again, at most
-:data:`MAX_TRIES` designs in all; worse every time, identify writes nothing.
+:data:`MAX_TRIES` designs in all (from the ratio cap 10 down to 1.3 in five); worse every time, identify writes
+nothing (D19).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ __all__ = ["BACKOFF", "MAX_TRIES", "WORSE_FLOOR_RAD", "WORSE_RATIO", "Hold", "St
 WORSE_RATIO = 1.5
 WORSE_FLOOR_RAD = math.radians(0.005)
 BACKOFF = 0.6
-MAX_TRIES = 4
+MAX_TRIES = 5
 
 
 @dataclass(frozen=True, slots=True)

@@ -55,19 +55,21 @@ def test_the_noise_prediction_is_what_the_observer_does_to_white_noise() -> None
 def test_a_slowed_observer_keeps_the_loop_and_is_checked_like_a_rung() -> None:
     """The still-air check's back-off: the same closed loop and model, the NDO ratio × the factor (two figures),
     kept by the same margin checks; below the ratio range it is refused."""
+    from dataclasses import replace
+
     from offboard.control.autodesign import choose_axis, slowed_observer
     from offboard.control.errors import DesignError
     from offboard.control.params import load_param_set
 
     base = load_param_set("rates_ardupilot").design_spec
     loop = AxisLoop("rates", 0.026, 1.0, tau_s=0.015, residual=0.002)
-    c = choose_axis(loop, base, 0.01)
+    c = choose_axis(loop, base, 0.01, ladder=(10.0,))  # ArduCopter's rung
+    assert c.ndo_ratio == 9.5  # the noise rule (tau 15 ms, T 10 ms)
     s = slowed_observer(c, loop, base, 0.01, 0.6)
-    assert s.bandwidth_rad_s == c.bandwidth_rad_s and s.ndo_ratio == pytest.approx(float(f"{c.ndo_ratio * 0.6:.2g}"))
+    assert s.bandwidth_rad_s == c.bandwidth_rad_s and s.ndo_ratio == 5.7  # 5.7 = 9.5 x 0.6, two figures
     assert s.design.closed_loop_poles == c.design.closed_loop_poles
     assert s.design.spec.ndo_gain < c.design.spec.ndo_gain  # a slower observer: a smaller L per sample
-    low = c
-    with pytest.raises(DesignError, match="cannot be slowed"):
-        for _ in range(40):
-            low = slowed_observer(low, loop, base, 0.01, 0.6)
-    assert low.ndo_ratio >= NDO_RATIO_RANGE[0]
+    floor = replace(s, ndo_ratio=0.03)
+    with pytest.raises(DesignError, match="cannot be slowed"):  # 0.018 is below the range's 0.02
+        slowed_observer(floor, loop, base, 0.01, 0.6)
+    assert NDO_RATIO_RANGE[0] == 0.02

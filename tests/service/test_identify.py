@@ -26,12 +26,12 @@ def set_bridge_param(v: Vehicle, name: str, value: float) -> None:
     assert v.recv("PARAM_VALUE", 3.0, lambda p: p.param_id == name and p.param_value == pytest.approx(value))
 
 
-def identify(v: Vehicle, out: Path, *extra: str, code: int = 0) -> str:
+def identify(v: Vehicle, out: Path, *extra: str, code: int = 0, wait_s: float = 90.0) -> str:
     """`offboard identify` taking off from the bridge to 2 m; its exit code checked, its output returned."""
     ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure", "--out", str(out),
                      *extra], command="identify")
     try:
-        assert ident.wait(90) == code, ident.output
+        assert ident.wait(wait_s) == code, ident.output
     finally:
         ident.kill()
     return ident.output
@@ -114,7 +114,7 @@ def test_an_observer_the_fit_cannot_see_oscillate_is_slowed_in_flight(
                         ("SIM_NOISE_RATE", 0.05)):
         set_bridge_param(v, name, value)
     out = tmp_path / "lpf.toml"
-    output = identify(v, out, "--amplitude", "10")
+    output = identify(v, out, "--amplitude", "10", wait_s=240.0)  # three axes and up to five designs flown
     raw = tomllib.loads(out.read_text())
     tries = raw["identification"]["still_air"]
     assert len(tries) >= 2, output
