@@ -400,7 +400,8 @@ def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Sup
         # the fits and the margin checks take seconds of CPU: in another process, so this one keeps the
         # link (heartbeats, standby setpoints) alive meanwhile (1.5 s per fit, 5 s of checks on 2 cores)
         run = asyncio.get_running_loop().run_in_executor
-        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        try:
             fits.update(await run(pool, fits_of, cfg.run.output, logs))
             _check_fits(cfg, fits)
             # no --params: the autopilot's own preset, picked at the handshake, is the file's base
@@ -416,11 +417,14 @@ def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Sup
                       "and 0 in still air before you rely on it", flush=True)
                 return
             tries.extend(await _still_air_check(sup, cfg, fits, chosen, lowpass[0], pool))
+        finally:  # not waiting for a computation a stop request abandoned (Ctrl-C while the autopilot holds)
+            pool.shutdown(wait=False, cancel_futures=True)
 
     sup = Supervisor(pset, cfg.run, mission=mission)
     code = serve(sup)
     if code != 0 or len(logs) != len(cfg.axes) or not chosen:
-        raise IdentificationError("stopped before every axis was flown: nothing written")
+        what = "every axis was flown" if len(logs) != len(cfg.axes) else "the design was chosen"
+        raise IdentificationError(f"stopped before {what}: nothing written")
     assert sup.spec is not None and sup.measured_rate_hz is not None
     if len(tries) > 1:  # an observer was slowed: what is written
         _print_choices(chosen)

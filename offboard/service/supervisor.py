@@ -363,6 +363,7 @@ class Supervisor:
         computes); the mode it was handed back to, None if no hold mode was confirmed."""
         assert self.loop is not None
         confirmed = await self._hand_back(reason, automatic=False)
+        self.watching = False  # a stop request now just ends the mission: the autopilot already holds
         return self.session.mode if confirmed else None
 
     async def resume_control(self, held_mode: str | None) -> str | None:
@@ -376,6 +377,7 @@ class Supervisor:
         if held_mode is None or s.mode != held_mode or not s.armed:
             return f"the vehicle left the hold it was handed to ({s.mode}, {'armed' if s.armed else 'disarmed'})"
         cfg = dataclasses.replace(self.config, takeoff_m=None, arm=False)
+        self.watching = True
         self._take_control(await engage(s, self.spec, self.loop, cfg, self._stop))
         return None
 
