@@ -207,9 +207,10 @@ class SimBridge:
             await self.close()
             st = self.status()
             log.info("stopped after %d steps: %d malformed frames, %d refused for signing, %d from systems not "
-                     "allowed, %d from a second address; setpoints %d accepted, %d rejected", st["steps"],
+                     "allowed, %d from a second address; setpoints %d accepted, %d rejected, %d re-sends answered "
+                     "(SIM_LOCKSTEP_ACK)", st["steps"],
                      st["parse_errors"], st["signing_refused"], st["sysid_refused"], st["route_conflicts"],
-                     st["setpoints_accepted"], st["setpoints_rejected"])
+                     st["setpoints_accepted"], st["setpoints_rejected"], st["lockstep_resends"])
 
     # -- clocks ----------------------------------------------------------------------------
     async def _heartbeat_loop(self) -> None:
@@ -600,4 +601,5 @@ class SimBridge:
             "route_conflicts": sum(lk.route_conflicts for lk in self.links),
             "setpoints_accepted": self.ap.counters.setpoints_accepted,
             "setpoints_rejected": self.ap.counters.setpoints_rejected,
+            "lockstep_resends": self.lockstep_resends,
         }

@@ -26,12 +26,12 @@ def set_bridge_param(v: Vehicle, name: str, value: float) -> None:
     assert v.recv("PARAM_VALUE", 3.0, lambda p: p.param_id == name and p.param_value == pytest.approx(value))
 
 
-def identify(v: Vehicle, out: Path, *extra: str, code: int = 0, wait_s: float = 90.0) -> str:
+def identify(v: Vehicle, out: Path, *extra: str, code: int = 0) -> str:
     """`offboard identify` taking off from the bridge to 2 m; its exit code checked, its output returned."""
     ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure", "--out", str(out),
                      *extra], command="identify")
     try:
-        assert ident.wait(wait_s) == code, ident.output
+        assert ident.wait(90) == code, ident.output
     finally:
         ident.kill()
     return ident.output
@@ -105,27 +105,34 @@ def test_identify_per_axis_with_gyro_noise_finds_a_yaw_loop_tuned_apart(
 def test_an_observer_the_fit_cannot_see_oscillate_is_slowed_in_flight(
     vehicle: Callable[..., Vehicle], tmp_path: Path
 ) -> None:
-    """ArduCopter's case on the bridge: a fast rate loop (SIM_RATE_P 120) behind a 20 Hz gyro low-pass, which the
-    first-order fit folds into τ and the delay. The margin checks keep yaw's NDO at 5× its loop; flown in still
-    air it holds yaw an order of magnitude worse than without it. identify slows it (×0.6 a try) until it is not
-    worse, and writes that; the tries are in the file, the first one worse."""
+    """ArduCopter's case on the bridge: a fast rate loop (SIM_RATE_P 120) with a 20 Hz gyro low-pass the fit did
+    not see — switched on while the design is computed, as on a vehicle whose filter differs from the one it was
+    identified with (with the filter on during the doublets the fit's delay varied 18–38 ms run to run, and with it
+    the design and whether yaw's observer oscillates). The margin checks keep yaw's NDO at 10× its loop; flown in
+    still air it holds yaw many times worse than without it. identify slows it (×0.6 a try) until it is not worse,
+    and writes that; the tries are in the file, the first one worse."""
     v = vehicle("--flavour", "px4")
-    for name, value in (("SIM_RATE_P", 120.0), ("SIM_RATE_I", 60.0), ("SIM_GYRO_LPF_HZ", 20.0),
-                        ("SIM_NOISE_RATE", 0.05)):
+    for name, value in (("SIM_RATE_P", 120.0), ("SIM_RATE_I", 60.0)):
         set_bridge_param(v, name, value)
     out = tmp_path / "lpf.toml"
-    output = identify(v, out, "--amplitude", "10", wait_s=240.0)  # three axes and up to five designs flown
+    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure", "--out", str(out),
+                     "--amplitude", "10"], command="identify")
+    try:
+        ident.wait_for(r"handing back: computing the design", 90)
+        set_bridge_param(v, "SIM_GYRO_LPF_HZ", 20.0)
+        assert ident.wait(200) == 0, ident.output  # three designs flown on 12-24
+    finally:
+        ident.kill()
     raw = tomllib.loads(out.read_text())
     tries = raw["identification"]["still_air"]
-    assert len(tries) >= 2, output
+    assert len(tries) >= 2, ident.output
     first, last = tries[0], tries[-1]
     assert "yaw observer worse than none" in first["verdict"], first
-    assert first["yaw_rms_deg"] > 5 * first["yaw_rms_no_ndo_deg"]  # not noise: an oscillation
+    assert first["yaw_rms_deg"] > 5 * first["yaw_rms_no_ndo_deg"]  # not noise: an oscillation (12-24: 0.084 / 0.001)
     assert last["verdict"] == "kept" and last["yaw_rms_deg"] < 1.5 * last["yaw_rms_no_ndo_deg"] + 0.005, last
     written = raw["design"]["yaw"]["ndo_pole_rad_s"]
     assert written == last["yaw_ndo_pole_rad_s"] and written > first["yaw_ndo_pole_rad_s"]  # slower (less negative)
-    chosen = raw["identification"]["design"]["yaw"]["ndo_pole_rad_s"]
-    assert chosen == written  # the record says what was written
+    assert raw["identification"]["design"]["yaw"]["ndo_pole_rad_s"] == written  # the record says what was written
     load_param_set(out)
 
 
