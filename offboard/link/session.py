@@ -298,18 +298,7 @@ class AutopilotSession:
 
     async def set_param(self, name: str, value: float, timeout: float = 1.0, retries: int | None = None) -> float:
         """Set a parameter and confirm it from the PARAM_VALUE answer; raise ParamRefusedError if refused."""
-        if not math.isfinite(value):
-            raise ValueError(f"{name}: {value!r} is not a finite number")
-        if name not in self._param_types:
-            await self.get_param(name, timeout, retries)
-        ptype = self._param_types[name]
-        wire = encode_param_value(self.flavour or "px4", value, ptype)
-        pv = await self._param_request(
-            name,
-            lambda: self.send_to_autopilot(mavlink.MAVLink_param_set_message(*self.target, name.encode(), wire, ptype)),
-            timeout,
-            retries,
-        )
+        pv = await self._set_and_answer(name, value, timeout, retries)
         got = self._decoded(pv)
         if not math.isclose(got, value, rel_tol=1e-6, abs_tol=1e-9):
             raise ParamRefusedError(f"{name}: asked for {value:g}, the autopilot kept {got:g}")
@@ -322,13 +311,17 @@ class AutopilotSession:
         repeat — so a lost PARAM_SET is not mistaken for a done one (a read would answer the rest
         value either way). The value read back is not compared.
         """
+        await self._set_and_answer(name, value, timeout, retries)
+
+    async def _set_and_answer(self, name: str, value: float, timeout: float, retries: int | None) -> Any:
+        """PARAM_SET ``name`` in the type the autopilot reports it in, re-sent until a PARAM_VALUE answers."""
         if not math.isfinite(value):
             raise ValueError(f"{name}: {value!r} is not a finite number")
         if name not in self._param_types:
             await self.get_param(name, timeout, retries)
         ptype = self._param_types[name]
         wire = encode_param_value(self.flavour or "px4", value, ptype)
-        await self._param_request(
+        return await self._param_request(
             name,
             lambda: self.send_to_autopilot(mavlink.MAVLink_param_set_message(*self.target, name.encode(), wire, ptype)),
             timeout,

@@ -34,30 +34,6 @@ def relay() -> Iterator[Callable[[float], UdpRelay]]:
         r.close()
 
 
-@pytest.mark.long
-def test_a_lossy_link_flies_the_same_flight(
-    start_bridge: Callable[..., Bridge], relay: Callable[[float], UdpRelay]
-) -> None:
-    reports = {}
-    for loss in (0.0, 0.01):
-        r = relay(loss)
-        bridge = start_bridge("--lockstep", "--flavour", "px4", connect_urls=[f"udpout:127.0.0.1:{r.bridge_port}"])
-        out = subprocess.run(
-            [sys.executable, "-m", "offboard.cli", "loopback", "--json", "--no-plots",
-             "--connect", f"udpin:127.0.0.1:{r.service_port}", "--params", "flyable", "--ts", "0.01",
-             "--duration", "8", "--variants", "ndo"],
-            check=False, capture_output=True, text=True, timeout=300,
-        )
-        assert out.returncode == 0, out.stderr
-        reports[loss] = (json.loads(out.stdout), r.counts["dropped"], r.counts["passed"])
-        bridge.stop()
-    clean, _, _ = reports[0.0]
-    lossy, dropped, passed = reports[0.01]
-    assert dropped > 5 and passed > 1000  # the relay really lost datagrams
-    assert lossy["loopback"]["variants"]["ndo"]["resent"] > 0  # and some of them were our setpoints
-    assert lossy["variants"] == clean["variants"]  # every figure of merit identical
-
-
 def _fly(start_bridge: Callable[..., Bridge], r: UdpRelay) -> dict:
     bridge = start_bridge("--lockstep", "--flavour", "px4", connect_urls=[f"udpout:127.0.0.1:{r.bridge_port}"])
     out = subprocess.run(
@@ -69,6 +45,21 @@ def _fly(start_bridge: Callable[..., Bridge], r: UdpRelay) -> dict:
     bridge.stop()
     assert out.returncode == 0, out.stderr
     return json.loads(out.stdout)
+
+
+@pytest.mark.long
+def test_a_lossy_link_flies_the_same_flight(
+    start_bridge: Callable[..., Bridge], relay: Callable[[float], UdpRelay]
+) -> None:
+    reports = {}
+    for loss in (0.0, 0.01):
+        r = relay(loss)
+        reports[loss] = (_fly(start_bridge, r), r.counts["dropped"], r.counts["passed"])
+    clean, _, _ = reports[0.0]
+    lossy, dropped, passed = reports[0.01]
+    assert dropped > 5 and passed > 1000  # the relay really lost datagrams
+    assert lossy["loopback"]["variants"]["ndo"]["resent"] > 0  # and some of them were our setpoints
+    assert lossy["variants"] == clean["variants"]  # every figure of merit identical
 
 
 @pytest.mark.long
