@@ -104,8 +104,16 @@ class Choice:
     checked_delay_samples: int
     predicted_command_noise: float
     rejected: tuple[str, ...]  # the faster rungs and why each was refused
+    slowed_from: tuple[float, ...] = ()  # the NDO ratios the still-air flight found worse than none (D19)
 
     def record(self) -> dict[str, Any]:
+        rule = ("fastest rung of the ladder that returns to rest with and without the NDO on the identified "
+                "loop, tau -30/+40 %, the identified gain, and the delay + max(2 samples, 50 %); the NDO the "
+                "fastest ratio whose predicted command noise is at most the fit's residual (D17)")
+        if self.slowed_from:
+            flown = ", ".join(f"-{r * self.bandwidth_rad_s:g}" for r in self.slowed_from)
+            rule += (f"; then slowed: the observer at {flown} rad/s flew worse than none in still air "
+                     "([[identification.still_air]], D19)")
         return {
             "closed_loop_poles_rad_s": [-self.bandwidth_rad_s] * 2,
             "model_poles_rad_s": [-2.0 * self.bandwidth_rad_s] * 2,
@@ -113,9 +121,7 @@ class Choice:
             "predicted_samples": self.predicted_samples,
             "checked_delay_samples": self.checked_delay_samples,
             "predicted_command_noise": round(self.predicted_command_noise, 5),
-            "rule": "fastest rung of the ladder that returns to rest with and without the NDO on the identified "
-                    "loop, tau -30/+40 %, the identified gain, and the delay + max(2 samples, 50 %); the NDO the "
-                    "fastest ratio whose predicted command noise is at most the fit's residual (D17)",
+            "rule": rule,
             "refused": list(self.rejected),
         }
 
@@ -259,7 +265,8 @@ def slowed_observer(choice: Choice, loop: AxisLoop, base: DesignSpec, ts_s: floa
     why = _kept(design, loop, ts_s, choice.predicted_samples, choice.checked_delay_samples - choice.predicted_samples)
     if why is not None:
         raise DesignError(f"-{omega:g} rad/s with NDO x{ratio:g}: {why}")
-    return replace(choice, ndo_ratio=ratio, design=design, predicted_command_noise=_noise(loop, ratio, omega, ts_s))
+    return replace(choice, ndo_ratio=ratio, design=design, predicted_command_noise=_noise(loop, ratio, omega, ts_s),
+                   slowed_from=(*choice.slowed_from, choice.ndo_ratio))
 
 
 def _describe(loop: AxisLoop) -> str:

@@ -69,6 +69,11 @@ def test_a_slowed_observer_keeps_the_loop_and_is_checked_like_a_rung() -> None:
     assert s.bandwidth_rad_s == c.bandwidth_rad_s and s.ndo_ratio == 5.7  # 5.7 = 9.5 x 0.6, two figures
     assert s.design.closed_loop_poles == c.design.closed_loop_poles
     assert s.design.spec.ndo_gain < c.design.spec.ndo_gain  # a slower observer: a smaller L per sample
+    assert "slowed" not in c.record()["rule"]  # the file says why the observer is what it is
+    assert "-95 rad/s flew worse than none in still air" in s.record()["rule"]
+    assert s.record()["ndo_pole_rad_s"] == -57.0
+    twice = slowed_observer(s, loop, base, 0.01, 0.6)
+    assert "-95, -57 rad/s flew worse" in twice.record()["rule"]
     floor = replace(s, ndo_ratio=0.03)
     with pytest.raises(DesignError, match="cannot be slowed"):  # 0.018 is below the range's 0.02
         slowed_observer(floor, loop, base, 0.01, 0.6)

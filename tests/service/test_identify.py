@@ -19,6 +19,9 @@ from offboard.control.params import load_param_set, resolve_param_path
 from tests.service.conftest import Service, Vehicle
 
 SIM_RATE_I = 10.0  # the bridge's default
+# The still-air check (D19) is the subject of two tests here (one in the README's command); the others are about
+# the fit and skip its ~15 s of flight, as a user may.
+NO_STILL_CHECK = ("--still-check", "0")
 
 
 def set_bridge_param(v: Vehicle, name: str, value: float) -> None:
@@ -79,6 +82,7 @@ def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_
 
 
 @pytest.mark.long
+@pytest.mark.paired
 def test_identify_per_axis_with_gyro_noise_finds_a_yaw_loop_tuned_apart(
     vehicle: Callable[..., Vehicle], tmp_path: Path
 ) -> None:
@@ -90,7 +94,7 @@ def test_identify_per_axis_with_gyro_noise_finds_a_yaw_loop_tuned_apart(
     set_bridge_param(v, "SIM_YAW_RATE_P", 12.0)
     set_bridge_param(v, "SIM_NOISE_RATE", 0.5)
     out = tmp_path / "axes.toml"
-    identify(v, out, "--axes", "roll,yaw", "--amplitude", "5")
+    identify(v, out, "--axes", "roll,yaw", "--amplitude", "5", *NO_STILL_CHECK)
     raw = tomllib.loads(out.read_text())
     for axis, p in (("roll", 30.0), ("yaw", 12.0)):
         fit = raw["identification"][axis]
@@ -102,6 +106,7 @@ def test_identify_per_axis_with_gyro_noise_finds_a_yaw_loop_tuned_apart(
 
 
 @pytest.mark.long
+@pytest.mark.paired
 def test_an_observer_the_fit_cannot_see_oscillate_is_slowed_in_flight(
     vehicle: Callable[..., Vehicle], tmp_path: Path
 ) -> None:
@@ -137,10 +142,11 @@ def test_an_observer_the_fit_cannot_see_oscillate_is_slowed_in_flight(
 
 
 @pytest.mark.long
+@pytest.mark.paired
 def test_identify_the_attitude_loop_second_order(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
     v = vehicle("--flavour", "px4")
     out = tmp_path / "att.toml"
-    identify(v, out, "--output", "attitude", "--axes", "pitch")
+    identify(v, out, "--output", "attitude", "--axes", "pitch", *NO_STILL_CHECK)
     fit = tomllib.loads(out.read_text())["identification"]["pitch"]
     # the bridge: P attitude loop (SIM_ATT_P 6) over the PI rate loop; as second order roughly
     # omega_n² = K_a/tau, 2 zeta omega_n = 1/tau with tau = 0.05 s: 11 rad/s, 0.91
@@ -149,6 +155,7 @@ def test_identify_the_attitude_loop_second_order(vehicle: Callable[..., Vehicle]
 
 
 @pytest.mark.long
+@pytest.mark.paired
 def test_a_poor_fit_is_refused_and_nothing_is_written(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
     v = vehicle("--flavour", "px4")
     set_bridge_param(v, "SIM_NOISE_RATE", 40.0)  # a gyro drowning the response (deg/s, 1 sigma)
@@ -159,6 +166,7 @@ def test_a_poor_fit_is_refused_and_nothing_is_written(vehicle: Callable[..., Veh
 
 
 @pytest.mark.long
+@pytest.mark.paired
 def test_a_100_ms_latency_is_identified_and_flown_with_the_predictor_and_not_without(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
 ) -> None:
@@ -169,8 +177,9 @@ def test_a_100_ms_latency_is_identified_and_flown_with_the_predictor_and_not_wit
     v = vehicle("--flavour", "px4")
     set_bridge_param(v, "SIM_DELAY_S", 0.1)
     out = tmp_path / "late.toml"
-    identify(v, out, "--axes", "roll", "--amplitude", "5")
+    identify(v, out, "--axes", "roll", "--amplitude", "5", *NO_STILL_CHECK)
     raw = tomllib.loads(out.read_text())
+    assert "still_air" not in raw["identification"]  # skipped: nothing flown, nothing recorded
     assert raw["identification"]["roll"]["delay_s"] == pytest.approx(0.1, abs=0.012)
     assert raw["inner_loop"]["delay_s"] == pytest.approx(0.1, abs=0.012)
     assert raw["identification"]["design"]["roll_pitch"]["checked_delay_samples"] >= 12  # 10 and 50 % more
@@ -198,6 +207,7 @@ def test_a_100_ms_latency_is_identified_and_flown_with_the_predictor_and_not_wit
 
 
 @pytest.mark.long
+@pytest.mark.paired
 def test_identify_json_prints_the_fits_and_the_choice_alone_on_stdout(
     vehicle: Callable[..., Vehicle], tmp_path: Path
 ) -> None:
@@ -218,4 +228,5 @@ def test_identify_json_prints_the_fits_and_the_choice_alone_on_stdout(
     choice = data["identification"]["design"]["roll_pitch"]
     assert choice["closed_loop_poles_rad_s"] == data["design"]["closed_loop_poles_rad_s"]
     assert "handed back" in res.stderr and "identifying roll" in res.stderr
+    assert data["identification"]["still_air"][0]["verdict"] == "kept"  # the check's flight is in it too
     assert tomllib.loads(out.read_text())["design"] == data["design"]

@@ -315,6 +315,7 @@ def test_setpoints_flow_within_two_seconds_of_launch(
 
 
 @pytest.mark.long
+@pytest.mark.paired  # flown and checked by what it says, not by the loop's timing
 def test_arming_is_retried_until_the_vehicle_is_ready_with_progress(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:
@@ -330,6 +331,7 @@ def test_arming_is_retried_until_the_vehicle_is_ready_with_progress(
 
 
 @pytest.mark.long
+@pytest.mark.paired  # flown and checked by what it says, not by the loop's timing
 def test_a_vehicle_that_never_arms_is_its_own_exit_code(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:
@@ -403,6 +405,7 @@ def test_without_params_the_preset_nearest_the_asked_rate_is_flown(
 
 
 @pytest.mark.long
+@pytest.mark.paired
 @pytest.mark.parametrize(("law", "output"), [("p", "rates"), ("autopilot", "attitude")])
 def test_the_baselines_fly_through_the_same_service(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path, law: str, output: str

@@ -46,6 +46,7 @@ def vaf(y: np.ndarray, y_hat: np.ndarray) -> float:
 
 
 @pytest.mark.long  # ~45 s each: take-off and three doublet trains in real time
+@pytest.mark.paired
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_identify_on_the_calibrated_bridge_finds_the_real_sitls_loops(
         flavour: str, start_bridge: Callable[..., Bridge], tmp_path: Path) -> None:
@@ -53,7 +54,8 @@ def test_identify_on_the_calibrated_bridge_finds_the_real_sitls_loops(
     start_bridge("--flavour", flavour, "--calibrated", connect_urls=[f"udpout:127.0.0.1:{port}"])
     out, tlog = tmp_path / "identified.toml", tmp_path / "identify.tlog"
     res = subprocess.run([sys.executable, "-m", "offboard.cli", "identify", "--connect", f"udpin:127.0.0.1:{port}",
-                          "--engage", "--arm", "--takeoff", "2", "--configure", "--out", str(out), "--tlog", str(tlog)],
+                          "--engage", "--arm", "--takeoff", "2", "--configure", "--out", str(out), "--tlog", str(tlog),
+                          "--still-check", "0"],  # the fit is the subject here
                          capture_output=True, text=True, timeout=150, check=False)
     assert res.returncode == 0, res.stdout + res.stderr
     bridge_fit = tomllib.loads(out.read_text())["identification"]
