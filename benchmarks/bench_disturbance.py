@@ -145,6 +145,8 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
            "--status-interval", "2", *LAWS[law]]
     if first:
         cmd += ["--arm", "--takeoff", "5"]
+    if args.rate:
+        cmd += ["--rate", f"{args.rate:g}"]
     if args.params and law in ("ours", "ours-no-ndo", "p"):
         cmd += ["--params", args.params]
     s = Service(cmd, out / f"{tag}.log")
@@ -219,6 +221,7 @@ def main() -> int:
     ap.add_argument("--connect", default="udpin:127.0.0.1:14540")
     ap.add_argument("--gcs", default="udpin:127.0.0.1:14550")
     ap.add_argument("--params", help="parameter file for ours and the P loop (default: the autopilot's preset)")
+    ap.add_argument("--rate", type=float, help="ATTITUDE rate every law flies at, Hz (default: the design's)")
     ap.add_argument("--hold-s", type=float, default=20.0)
     ap.add_argument("--laws", default=",".join(LAWS))
     ap.add_argument("--conditions", help="comma-separated subset (default: all the SITL offers)")
@@ -246,7 +249,8 @@ def main() -> int:
         g.close()
     meta = {"autopilot": args.autopilot, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "machine": f"{platform.machine()}, {platform.processor() or '?'}, Python {platform.python_version()}",
-            "hold_s": args.hold_s, "params": args.params or "the autopilot's preset"}
+            "hold_s": args.hold_s, "params": args.params or "the autopilot's preset",
+            "rate_hz": args.rate or "the design's"}
     (args.out / "results.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
     print(table(rows))
     figure(rows, args.out / "disturbance.png", f"{args.autopilot} SITL: error RMS per condition and law "

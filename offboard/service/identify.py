@@ -49,6 +49,7 @@ from offboard.errors import IdentificationError, UsageError
 from offboard.service.flight import Excitation, ExcitationLog
 from offboard.service.gyro_filter import read_gyro_lowpass
 from offboard.service.modes import flight_controller
+from offboard.service.rate import RATE_TOLERANCE
 from offboard.service.supervisor import RunConfig, Supervisor
 
 __all__ = ["IdentifyConfig", "doublets", "run_identification"]
@@ -203,7 +204,15 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
     inner["delay_s"] = round(max(_axis_delay(base, fits, 0), _axis_delay(base, fits, 1)), 4)  # the longer one
     inner["yaw_delay_s"] = round(_axis_delay(base, fits, 2), 4)
     raw["inner_loop"] = inner
-    design: dict[str, Any] = {"ts_s": base.design_spec.ts_s}
+    # The file states the rate it was identified and checked at (a design chosen at 250 Hz may have no margin at
+    # the base's 100 Hz), so `offboard run --params FILE` asks for that rate; within the service's tolerance
+    # the base's own period is kept (PX4's 99.9 Hz stays 10 ms).
+    ts = base.design_spec.ts_s
+    if abs(rate_hz * ts - 1.0) > RATE_TOLERANCE:
+        ts = round(1.0 / rate_hz, 6)
+    if "controller" in raw:
+        raw["controller"] = dict(raw["controller"]) | {"ts_s": ts}
+    design: dict[str, Any] = {"ts_s": ts}
     for name, c in choices.items():
         poles = {"model_poles_rad_s": [-2.0 * c.bandwidth_rad_s] * 2,
                  "closed_loop_poles_rad_s": [-c.bandwidth_rad_s] * 2,

@@ -1,0 +1,38 @@
+"""The file identify writes states the rate it was identified and checked at: a design chosen at 250 Hz may have
+no margin at the base preset's 100 Hz, so `offboard run --params FILE` must ask for 250 Hz unless told otherwise."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import pytest
+import tomli_w
+
+from offboard.control.autodesign import AxisLoop, choose_axis
+from offboard.control.identify import LoopFit
+from offboard.control.params import load_param_set
+from offboard.service.identify import design_file
+
+# ArduCopter SITL's loop as identify fitted it at 250 Hz (2026-12-24): roll tau 15 ms + 24 ms, yaw 223 ms + 130 ms
+FITS = {0: LoopFit(1, 0.004, 0.024, 1.017, 0.99, 0.988, tau_s=0.0153, samples=2525, residual_rms=0.004),
+        2: LoopFit(1, 0.004, 0.130, 1.0, 0.956, 0.933, tau_s=0.223, samples=2526, residual_rms=0.003)}
+
+
+@pytest.mark.parametrize(("rate_hz", "ts_s"), [(250.0, 0.004), (99.9, 0.01)])
+def test_the_file_states_the_rate_it_was_identified_at(rate_hz: float, ts_s: float, tmp_path: Path) -> None:
+    base = load_param_set("rates_ardupilot")
+    ts = 1.0 / rate_hz
+    choices = {"roll_pitch": choose_axis(AxisLoop("rates", 0.024, 1.017, tau_s=0.0153, residual=0.004),
+                                         base.design_spec, ts, ladder=(10.0,)),
+               "yaw": choose_axis(AxisLoop("rates", 0.130, 1.0, tau_s=0.223, residual=0.003),
+                                  base.design_spec, ts, ladder=(2.0,))}
+    out = tmp_path / "ap.toml"
+    raw = design_file(base, "rates", FITS, rate_hz, "ardupilot", out, choices)
+    out.write_text(tomli_w.dumps(raw))
+    written = tomllib.loads(out.read_text())
+    assert written["design"]["ts_s"] == pytest.approx(ts_s, abs=1e-6)
+    assert written["controller"]["ts_s"] == written["design"]["ts_s"]
+    flown = load_param_set(out)
+    assert flown.ts_s == pytest.approx(ts_s, abs=1e-6)  # what `offboard run --params` asks the autopilot for
+    assert written["identification"]["attitude_rate_hz"] == round(rate_hz, 2)
