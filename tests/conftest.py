@@ -82,7 +82,8 @@ class UdpRelay:
     service it drops ``loss``, duplicates ``dup`` and delays datagrams by a random 0..``jitter_s`` (so some
     arrive out of order); towards the vehicle it drops ``loss_up`` and holds the datagrams numbered in
     ``late_up`` (counted among those carrying a message id in ``late_up_ids``) for ``late_up_s``, and
-    drops the first datagram holding each byte string in ``drop_up_once``. ``counts`` covers both
+    drops the first datagram holding each byte string in ``drop_up_once``. ``block`` withholds message ids
+    from the service, ``thin`` passes one in n of a message id (a slower stream). ``counts`` covers both
     directions."""
 
     def __init__(
@@ -104,6 +105,8 @@ class UdpRelay:
         self.rng = random.Random(seed)
         self.counts = {"dropped": 0, "duplicated": 0, "passed": 0, "from_service": 0, "to_service": 0}
         self.block: set[int] = set()  # MAVLink 2 message ids withheld from the service (changeable at run time)
+        self.thin: dict[int, int] = {}  # message id -> n: only one in n of them passed to the service
+        self._thin_seen: dict[int, int] = {}
         self._queue: list[tuple[float, int, bytes]] = []
         self.to_service_log: list[tuple[float, bytes]] = []  # (monotonic time, datagram) passed to the service
         self._n = 0
@@ -138,6 +141,10 @@ class UdpRelay:
                     self._bridge_addr = addr
                     if self.block and len(data) > 10 and int.from_bytes(data[7:10], "little") in self.block:
                         continue
+                    if self.thin and (mid := _msgid(data)) in self.thin:
+                        self._thin_seen[mid] = seen = self._thin_seen.get(mid, 0) + 1
+                        if seen % self.thin[mid]:
+                            continue
                     if self.rng.random() < self.loss:
                         self.counts["dropped"] += 1
                         continue

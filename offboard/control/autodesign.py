@@ -105,11 +105,15 @@ class Choice:
     predicted_command_noise: float
     rejected: tuple[str, ...]  # the faster rungs and why each was refused
     slowed_from: tuple[float, ...] = ()  # the NDO ratios the still-air flight found worse than none (D19)
+    capped_at: float | None = None  # the base set's cap on the ratio, where it bound (D20)
 
     def record(self) -> dict[str, Any]:
         rule = ("fastest rung of the ladder that returns to rest with and without the NDO on the identified "
                 "loop, tau -30/+40 %, the identified gain, and the delay + max(2 samples, 50 %); the NDO the "
                 "fastest ratio whose predicted command noise is at most the fit's residual (D17)")
+        if self.capped_at is not None:
+            rule += (f"; the NDO capped at x{self.capped_at:g} its loop by the base set ([identify] ndo_ratio_max: "
+                     "the fastest flown under a disturbance without a limit cycle, D20)")
         if self.slowed_from:
             flown = ", ".join(f"-{r * self.bandwidth_rad_s:g}" for r in self.slowed_from)
             rule += (f"; then slowed: the observer at {flown} rad/s flew worse than none in still air "
@@ -230,13 +234,18 @@ def design_bandwidth(design: ControllerDesign) -> float:
 
 
 def choose_axis(loop: AxisLoop, base: DesignSpec, ts_s: float,
-                ladder: Sequence[float] = LADDER_RAD_S) -> Choice:
-    """The fastest rung kept for ``loop`` at ``ts_s`` (module docstring); DesignError if none is."""
+                ladder: Sequence[float] = LADDER_RAD_S, ratio_max: float | None = None) -> Choice:
+    """The fastest rung kept for ``loop`` at ``ts_s`` (module docstring); DesignError if none is. ``ratio_max``:
+    the base set's cap on the NDO ratio (``[identify] ndo_ratio_max``, flown under disturbances: D20)."""
     predicted = round(loop.delay_s / ts_s)
     extra = max(2, math.ceil(DELAY_MARGIN_FRACTION * predicted))
     rejected: list[str] = []
     for omega in ladder:
         ratio = ndo_ratio(loop, omega, ts_s)
+        capped = ratio_max is not None and ratio > ratio_max
+        if capped:
+            assert ratio_max is not None
+            ratio = ratio_max
         try:
             design = design_controller(candidate_spec(base, omega, ratio, ts_s))
         except ControlError as exc:
@@ -245,7 +254,7 @@ def choose_axis(loop: AxisLoop, base: DesignSpec, ts_s: float,
         why = _kept(design, loop, ts_s, predicted, extra)
         if why is None:
             return Choice(omega, ratio, design, predicted, predicted + extra, _noise(loop, ratio, omega, ts_s),
-                          tuple(rejected))
+                          tuple(rejected), capped_at=ratio_max if capped else None)
         rejected.append(f"-{omega:g} rad/s (NDO x{ratio:g}): {why}")
     raise DesignError(
         f"no design on the ladder ({ladder[0]:g} … {ladder[-1]:g} rad/s) has margin on this loop "

@@ -208,6 +208,7 @@ class ParamSet:
     interpretation: Mapping[str, Any] = field(default_factory=dict)
     yaw_design_spec: DesignSpec | None = None  # ``[design.yaw]``: yaw's own design (D16)
     identification: Mapping[str, Any] = field(default_factory=dict)  # identify's record (the P law reads gains)
+    ndo_ratio_max: float | None = None  # ``[identify] ndo_ratio_max``: the cap identify keeps on this base (D20)
 
     @property
     def controller_vehicle(self) -> VehicleParams:
@@ -313,7 +314,7 @@ def _yaw_spec(base: Mapping[str, Any], override: Any) -> DesignSpec:
 def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSet:
     known = {
         "name", "description", "vehicle", "controller", "design", "limits", "inner_loop", "scenario",
-        "interpretation", "identification", "tuned",
+        "interpretation", "identification", "tuned", "identify",
     }
     unknown = set(raw) - known
     if unknown:
@@ -349,6 +350,13 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
         or not (math.isfinite(knowledge) and knowledge > 0)
     ):
         raise ParameterError(f"controller.knowledge_factor must be > 0, got {knowledge!r}")
+    ident_cfg = dict(raw.get("identify", {}))
+    ratio_max = ident_cfg.pop("ndo_ratio_max", None)
+    if ident_cfg:
+        raise ParameterError(f"identify: unknown key(s) {', '.join(sorted(ident_cfg))}")
+    if ratio_max is not None and (isinstance(ratio_max, bool) or not isinstance(ratio_max, int | float)
+                                  or not (math.isfinite(ratio_max) and 0.02 <= ratio_max <= 10.0)):  # NDO_RATIO_RANGE
+        raise ParameterError(f"identify.ndo_ratio_max must be an NDO ratio in [0.02, 10], got {ratio_max!r}")
     pset = ParamSet(
         name=str(raw.get("name", path.stem if path else "unnamed")),
         description=str(raw.get("description", "")),
@@ -366,6 +374,7 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
         interpretation=dict(raw.get("interpretation", {})),
         yaw_design_spec=yaw_spec,
         identification=dict(raw.get("identification", {})),
+        ndo_ratio_max=None if ratio_max is None else float(ratio_max),
     )
     pset.design_at()  # refuse an unusable design at load time
     return pset

@@ -169,7 +169,7 @@ def choose_designs(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_h
     out: dict[str, Choice] = {}
     for name, loop in design_loops(base, output, fits).items():
         try:
-            out[name] = choose_axis(loop, base.design_spec, ts)
+            out[name] = choose_axis(loop, base.design_spec, ts, ratio_max=base.ndo_ratio_max)
         except DesignError as exc:
             raise IdentificationError(f"{name.replace('_', ' and ')}: {exc}; nothing written") from None
     return out

@@ -18,6 +18,7 @@ from offboard.service.flight import FlightLoop
 from offboard.service.handshake import request_stream
 from offboard.service.live import LiveParams
 from offboard.service.modes import flight_controller
+from offboard.service.presets import flavour_presets
 from offboard.service.run_config import RunConfig
 
 __all__ = ["MAX_RATE_HZ", "MIN_RATE_HZ", "change_rate", "measure_rate_and_carry_design"]
@@ -48,6 +49,12 @@ async def measure_rate_and_carry_design(loop: FlightLoop, pset: ParamSet, config
         raise EngageError(
             f"ATTITUDE arrives at {rate:.1f} Hz: this service flies {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz"
         )
+    slower_preset = _preset_for_slower_stream(pset, config, rate)
+    if slower_preset is not None:
+        raise EngageError(
+            f"ATTITUDE arrives at {rate:.1f} Hz, and {pset.name} is designed and checked at {1.0 / pset.ts_s:.0f} Hz: "
+            f"this link flies --rate {slower_preset[0]:g} ({slower_preset[1]}) or a file identified at its rate"
+        )
     if abs(rate * loop.controller.ts_s - 1.0) > RATE_TOLERANCE:
         setup, ctl = flight_controller(pset, config.output, 1.0 / rate, loop.vertical.hover_thrust,
                                        law=config.law, p_gain=loop.controller.p_gain,
@@ -65,6 +72,19 @@ async def measure_rate_and_carry_design(loop: FlightLoop, pset: ParamSet, config
     else:
         log.info("design flown at its own T = %.2f ms (%s)", 1000.0 * ts, name)
     return rate
+
+
+def _preset_for_slower_stream(pset: ParamSet, config: RunConfig, rate: float) -> tuple[float, str] | None:
+    """Without --params, a flavour preset is not carried to a stream much slower than the rate its margins were
+    checked at when a preset for a slower rate is shipped (D20): that one, (its rate, its name); else None."""
+    if not config.flavour_preset or rate * pset.ts_s > 1.0 - RATE_TOLERANCE:
+        return None
+    for flavour in ("px4", "ardupilot"):
+        presets = flavour_presets(config.output, flavour)
+        if pset.name in presets.values():
+            slower = [hz for hz in presets if hz <= rate * (1.0 + RATE_TOLERANCE)]
+            return (max(slower), presets[max(slower)]) if slower else None
+    return None
 
 
 async def change_rate(

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from offboard.control.errors import DesignError, ParameterError
-from offboard.control.params import load_param_set, shipped_sets
+from offboard.control.params import load_param_set, resolve_param_path, shipped_sets
 from offboard.control.vehicle import VehicleParams
 
 
@@ -113,6 +113,25 @@ def test_rate_presets_keep_the_law_and_choose_the_observer_per_rate() -> None:
         assert all(load_param_set(mode + sfx).attitude_filter_s == 0.5 for sfx in ("_50hz", "", "_250hz"))
     assert all(load_param_set(name).attitude_filter_s == 0.0 for name in ("paper", "paper_rho0", "flyable"))
     # the rate bias is learnt unless a file says not (the PX4 presets: PX4 SIH reports none, D14)
-    assert {name: load_param_set(name).rate_bias for name in ("rates", "rates_ardupilot", "attitude_ardupilot",
-                                                              "rates_px4", "attitude_px4")} == {
-        "rates": True, "rates_ardupilot": True, "attitude_ardupilot": True, "rates_px4": False, "attitude_px4": False}
+    assert {name: load_param_set(name).rate_bias for name in ("rates", "rates_ardupilot", "rates_ardupilot_250hz",
+                                                              "attitude_ardupilot", "rates_px4", "attitude_px4")} == {
+        "rates": True, "rates_ardupilot": True, "rates_ardupilot_250hz": True, "attitude_ardupilot": True,
+        "rates_px4": False, "attitude_px4": False}
+
+
+@pytest.mark.parametrize(("table", "message"), [
+    ({"ndo_ratio_max": 0.0}, "identify.ndo_ratio_max must be an NDO ratio in \\[0.02, 10\\], got 0.0"),
+    ({"ndo_ratio_max": True}, "identify.ndo_ratio_max must be an NDO ratio"),
+    ({"ndo_ratio_max": 11}, "identify.ndo_ratio_max must be an NDO ratio"),
+    ({"ndo_ratio": 1.0}, "identify: unknown key\\(s\\) ndo_ratio"),
+])
+def test_identifys_cap_in_a_file_is_checked(table: dict, message: str, tmp_path: Path) -> None:
+    import tomllib
+
+    import tomli_w
+
+    raw = tomllib.loads(resolve_param_path("rates_ardupilot_250hz").read_text()) | {"identify": table}
+    bad = tmp_path / "bad.toml"
+    bad.write_text(tomli_w.dumps(raw))
+    with pytest.raises(ParameterError, match=message):
+        load_param_set(bad)

@@ -26,5 +26,5 @@ def test_the_sitl_presets_record_the_filter_their_sitl_has() -> None:
     """As read from each SITL (PX4 SIH: IMU_GYRO_CUTOFF 40 Hz; ArduCopter: INS_GYRO_FILTER 20 Hz, its default)."""
     assert set(GYRO_LOWPASS_PARAM) == {"px4", "ardupilot"}
     for name, hz in (("rates_px4", 40.0), ("attitude_px4", 40.0), ("rates_ardupilot", 20.0),
-                     ("attitude_ardupilot", 20.0)):
+                     ("rates_ardupilot_250hz", 20.0), ("attitude_ardupilot", 20.0)):
         assert load_param_set(name).identification["gyro_lowpass_hz"] == hz

@@ -19,9 +19,14 @@ FITS = {0: LoopFit(1, 0.004, 0.024, 1.017, 0.99, 0.988, tau_s=0.0153, samples=25
         2: LoopFit(1, 0.004, 0.130, 1.0, 0.956, 0.933, tau_s=0.223, samples=2526, residual_rms=0.003)}
 
 
-@pytest.mark.parametrize(("rate_hz", "ts_s"), [(250.0, 0.004), (99.9, 0.01)])
-def test_the_file_states_the_rate_it_was_identified_at(rate_hz: float, ts_s: float, tmp_path: Path) -> None:
-    base = load_param_set("rates_ardupilot")
+@pytest.mark.parametrize(("base_name", "rate_hz", "ts_s"), [
+    ("rates_ardupilot", 250.0, 0.004),  # a 100 Hz base identified at 250 Hz
+    ("rates_ardupilot", 99.9, 0.01),  # within the service's 5 %: the base's own period
+    ("rates_ardupilot_250hz", 248.0, 0.004),
+])
+def test_the_file_states_the_rate_it_was_identified_at(base_name: str, rate_hz: float, ts_s: float,
+                                                       tmp_path: Path) -> None:
+    base = load_param_set(base_name)
     ts = 1.0 / rate_hz
     choices = {"roll_pitch": choose_axis(AxisLoop("rates", 0.024, 1.017, tau_s=0.0153, residual=0.004),
                                          base.design_spec, ts, ladder=(10.0,)),
@@ -36,3 +41,5 @@ def test_the_file_states_the_rate_it_was_identified_at(rate_hz: float, ts_s: flo
     flown = load_param_set(out)
     assert flown.ts_s == pytest.approx(ts_s, abs=1e-6)  # what `offboard run --params` asks the autopilot for
     assert written["identification"]["attitude_rate_hz"] == round(rate_hz, 2)
+    if base.ndo_ratio_max is not None:  # the base's cap goes with the file (D20)
+        assert written["identify"] == {"ndo_ratio_max": 1.0} and flown.ndo_ratio_max == 1.0

@@ -441,3 +441,32 @@ def test_a_baseline_in_the_wrong_output_mode_is_refused() -> None:
     out = subprocess.run([sys.executable, "-m", "offboard.cli", "run", "--law", "p", "--no-ndo"],
                          check=False, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "--no-ndo is an option of the paper's law" in out.stderr
+
+
+def test_without_params_ardupilot_flies_its_250_hz_preset_and_a_slower_link_is_told_its_rate(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service]
+) -> None:
+    """ArduCopter's own preset is stated at 250 Hz (D20: its loop holds best there, and ArduCopter streams
+    ATTITUDE at 250 Hz exactly). The bridge speaks ArduPilot's flavour; its AUTOPILOT_VERSION is withheld, so the
+    service takes it for a real ArduPilot. Over a link that passes one ATTITUDE in two (125 Hz) that design is
+    not carried to a rate it was not checked at: the service says which --rate flies this link, and stops."""
+    relay = UdpRelay(loss=0.0)
+    relay.block.add(148)  # AUTOPILOT_VERSION: not our bridge, as far as the service can tell
+    try:
+        v = vehicle("--flavour", "ardupilot", relay=relay)
+        s = service("--connect", v.url, "--configure")
+        s.wait_for(r"parameter set rates_ardupilot_250hz \(no --params: the preset for rates on ardupilot\)", 15)
+        assert float(s.wait_for(r"ATTITUDE at ([\d.]+) Hz", 10).group(1)) == pytest.approx(250.0, rel=0.03)
+        s.wait_for(r"design flown at its own T = 4\.00 ms \(rates_ardupilot_250hz\)", 5)
+        assert s.stop(signal.SIGINT)[0] == 0, s.output
+        relay.thin[30] = 2  # ATTITUDE: one in two
+        slow = service("--connect", v.url, "--configure")
+        assert slow.wait(20) == 7, slow.output
+        assert ("rates_ardupilot_250hz is designed and checked at 250 Hz: this link flies --rate 100 "
+                "(rates_ardupilot)") in slow.output and "Traceback" not in slow.output
+        relay.thin.clear()
+        told = service("--connect", v.url, "--configure", "--rate", "100")
+        told.wait_for(r"design flown at its own T = 10\.00 ms \(rates_ardupilot\)", 20)
+        assert told.stop(signal.SIGINT)[0] == 0, told.output
+    finally:
+        relay.close()

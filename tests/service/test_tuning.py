@@ -93,5 +93,8 @@ def test_the_preset_without_params_is_the_autopilots_own_where_one_is_shipped() 
 
     assert preset_name("rates", None, "px4") == "rates_px4"
     assert preset_name("attitude", 250.0, "ardupilot") == "attitude_ardupilot"
+    assert preset_name("rates", None, "ardupilot") == "rates_ardupilot_250hz"  # ArduCopter's own default rate (D20)
+    assert preset_name("rates", 100.0, "ardupilot") == "rates_ardupilot"  # --rate picks the one stated nearest it
+    assert preset_name("rates", 200.0, "ardupilot") == "rates_ardupilot_250hz"
     assert preset_name("rates", 250.0, None) == "rates_250hz"  # sim-bridge, or not known yet
     assert preset_name("actuator", None, "px4") == "flyable"

@@ -46,7 +46,8 @@ def handshake_and_configuration_check(gcs: Gcs, services: Callable[..., Service]
     for name in DEFAULTS[gcs.sitl.name]:
         s.wait_for(rf"configured {name}: ", 60)
     rate = float(s.wait_for(r"ATTITUDE at ([\d.]+) Hz").group(1))
-    assert abs(rate - 100.0) < 3.0, s.output  # the estimate of the real stream (PX4's 4 ms grid included)
+    asked = 1.0 / load_param_set(preset_name("rates", None, gcs.sitl.name)).ts_s  # PX4 100 Hz, ArduCopter 250 (D20)
+    assert abs(rate / asked - 1.0) < 0.03, s.output  # the estimate of the real stream (PX4's 4 ms grid included)
     s.wait_for(r"parameter server: \d+ parameters", 10)
     code, _ = s.stop(signal.SIGINT)
     assert code == 0, s.output
