@@ -242,10 +242,8 @@ def choose_axis(loop: AxisLoop, base: DesignSpec, ts_s: float,
     rejected: list[str] = []
     for omega in ladder:
         ratio = ndo_ratio(loop, omega, ts_s)
-        capped = ratio_max is not None and ratio > ratio_max
-        if capped:
-            assert ratio_max is not None
-            ratio = ratio_max
+        cap = ratio_max if ratio_max is not None and ratio > ratio_max else None
+        ratio = ratio if cap is None else cap
         try:
             design = design_controller(candidate_spec(base, omega, ratio, ts_s))
         except ControlError as exc:
@@ -254,7 +252,7 @@ def choose_axis(loop: AxisLoop, base: DesignSpec, ts_s: float,
         why = _kept(design, loop, ts_s, predicted, extra)
         if why is None:
             return Choice(omega, ratio, design, predicted, predicted + extra, _noise(loop, ratio, omega, ts_s),
-                          tuple(rejected), capped_at=ratio_max if capped else None)
+                          tuple(rejected), capped_at=cap)
         rejected.append(f"-{omega:g} rad/s (NDO x{ratio:g}): {why}")
     raise DesignError(
         f"no design on the ladder ({ladder[0]:g} … {ladder[-1]:g} rad/s) has margin on this loop "
