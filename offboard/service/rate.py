@@ -89,11 +89,12 @@ def _preset_for_slower_stream(pset: ParamSet, config: RunConfig, rate: float) ->
 
 async def change_rate(
     s: AutopilotSession, spec: FlavourSpec | None, loop: FlightLoop, live: LiveParams, hz: float,
-    current_hz: float | None,
+    current_hz: float | None, pset: ParamSet, config: RunConfig,
 ) -> float | None:
     """CTL_RATE_HZ set while not in control: ask the stream for ``hz``, measure what comes, carry the
     design there (continuous poles kept, as at start-up) and serve the carried table. The rate now flown,
-    or None if refused (the stream and the table back at ``current_hz``)."""
+    or None if refused (the stream and the table back at ``current_hz``); a flavour preset is refused a much
+    slower rate as at start-up (D20)."""
     await request_stream(s, spec, M.MAVLINK_MSG_ID_ATTITUDE, hz, required=False)
     loop.clock.restart_window()
     await asyncio.sleep(1.3)
@@ -103,6 +104,9 @@ async def change_rate(
         why = f"ATTITUDE came at {rate or 0:.1f} Hz"
     elif loop.in_control:
         why = "engaged meanwhile"
+    elif (slower := _preset_for_slower_stream(pset, config, rate)) is not None:
+        why = (f"{pset.name} is designed and checked at {1.0 / pset.ts_s:.0f} Hz; at {slower[0]:g} Hz restart "
+               f"with --rate {slower[0]:g} ({slower[1]})")
     if why is None:
         assert rate is not None
         try:

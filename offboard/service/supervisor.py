@@ -331,7 +331,8 @@ class Supervisor:
         loop, live = self.loop, self.live
         assert loop is not None and live is not None
         try:
-            rate = await change_rate(self.session, self.spec, loop, live, hz, self.measured_rate_hz)
+            rate = await change_rate(self.session, self.spec, loop, live, hz, self.measured_rate_hz, self.pset,
+                                     self.config)
             if rate is not None:
                 self.measured_rate_hz = rate
         finally:

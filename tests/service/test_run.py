@@ -449,7 +449,8 @@ def test_without_params_ardupilot_flies_its_250_hz_preset_and_a_slower_link_is_t
     """ArduCopter's own preset is stated at 250 Hz (D20: its loop holds best there, and ArduCopter streams
     ATTITUDE at 250 Hz exactly). The bridge speaks ArduPilot's flavour; its AUTOPILOT_VERSION is withheld, so the
     service takes it for a real ArduPilot. Over a link that passes one ATTITUDE in two (125 Hz) that design is
-    not carried to a rate it was not checked at: the service says which --rate flies this link, and stops."""
+    not carried to a rate it was not checked at: the service says which --rate flies this link, and stops; a live
+    CTL_RATE_HZ that slow is refused alike."""
     relay = UdpRelay(loss=0.0)
     relay.block.add(148)  # AUTOPILOT_VERSION: not our bridge, as far as the service can tell
     try:
@@ -458,6 +459,11 @@ def test_without_params_ardupilot_flies_its_250_hz_preset_and_a_slower_link_is_t
         s.wait_for(r"parameter set rates_ardupilot_250hz \(no --params: the preset for rates on ardupilot\)", 15)
         assert float(s.wait_for(r"ATTITUDE at ([\d.]+) Hz", 10).group(1)) == pytest.approx(250.0, rel=0.03)
         s.wait_for(r"design flown at its own T = 4\.00 ms \(rates_ardupilot_250hz\)", 5)
+        s.wait_for(r"parameter server: \d+ parameters at component 191", 10)
+        # live, a ground station's CTL_RATE_HZ 100 is refused the same way (the stream back at 250 Hz)
+        v.gcs.mav.param_set_send(1, 191, b"CTL_RATE_HZ", 100.0, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        s.wait_for(r"rate change to 100 Hz refused: rates_ardupilot_250hz is designed and checked at 250 Hz; at 100 "
+                   r"Hz restart with --rate 100 \(rates_ardupilot\)", 10)
         assert s.stop(signal.SIGINT)[0] == 0, s.output
         relay.thin[30] = 2  # ATTITUDE: one in two
         slow = service("--connect", v.url, "--configure")
