@@ -3,13 +3,14 @@ no margin at the base preset's 100 Hz, so `offboard run --params FILE` must ask 
 
 from __future__ import annotations
 
+import functools
 import tomllib
 from pathlib import Path
 
 import pytest
 import tomli_w
 
-from offboard.control.autodesign import AxisLoop, choose_axis
+from offboard.control.autodesign import AxisLoop, Choice, choose_axis
 from offboard.control.identify import LoopFit
 from offboard.control.params import load_param_set
 from offboard.service.identify import design_file
@@ -17,6 +18,16 @@ from offboard.service.identify import design_file
 # ArduCopter SITL's loop as identify fitted it at 250 Hz (2026-12-24): roll tau 15 ms + 24 ms, yaw 223 ms + 130 ms
 FITS = {0: LoopFit(1, 0.004, 0.024, 1.017, 0.99, 0.988, tau_s=0.0153, samples=2525, residual_rms=0.004),
         2: LoopFit(1, 0.004, 0.130, 1.0, 0.956, 0.933, tau_s=0.223, samples=2526, residual_rms=0.003)}
+
+
+@functools.cache
+def _choices() -> dict[str, Choice]:
+    """One design per group, chosen once at 4 ms (its margin checks take seconds)."""
+    spec = load_param_set("rates_ardupilot").design_spec
+    return {"roll_pitch": choose_axis(AxisLoop("rates", 0.024, 1.017, tau_s=0.0153, residual=0.004), spec, 0.004,
+                                      ladder=(10.0,)),
+            "yaw": choose_axis(AxisLoop("rates", 0.130, 1.0, tau_s=0.223, residual=0.003), spec, 0.004,
+                               ladder=(2.0,))}
 
 
 @pytest.mark.parametrize(("base_name", "rate_hz", "ts_s"), [
@@ -27,13 +38,8 @@ FITS = {0: LoopFit(1, 0.004, 0.024, 1.017, 0.99, 0.988, tau_s=0.0153, samples=25
 def test_the_file_states_the_rate_it_was_identified_at(base_name: str, rate_hz: float, ts_s: float,
                                                        tmp_path: Path) -> None:
     base = load_param_set(base_name)
-    ts = 1.0 / rate_hz
-    choices = {"roll_pitch": choose_axis(AxisLoop("rates", 0.024, 1.017, tau_s=0.0153, residual=0.004),
-                                         base.design_spec, ts, ladder=(10.0,)),
-               "yaw": choose_axis(AxisLoop("rates", 0.130, 1.0, tau_s=0.223, residual=0.003),
-                                  base.design_spec, ts, ladder=(2.0,))}
     out = tmp_path / "ap.toml"
-    raw = design_file(base, "rates", FITS, rate_hz, "ardupilot", out, choices)
+    raw = design_file(base, "rates", FITS, rate_hz, "ardupilot", out, _choices())  # the file's rate is the subject
     out.write_text(tomli_w.dumps(raw))
     written = tomllib.loads(out.read_text())
     assert written["design"]["ts_s"] == pytest.approx(ts_s, abs=1e-6)
