@@ -30,6 +30,7 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
+from offboard.control.autodesign import NDO_RATIO_RANGE
 from offboard.control.design import AxisDesigns, DesignSpec, design_controller, rediscretize
 from offboard.control.errors import ControlError, ParameterError
 from offboard.control.model import Vec3
@@ -354,9 +355,10 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
     ratio_max = ident_cfg.pop("ndo_ratio_max", None)
     if ident_cfg:
         raise ParameterError(f"identify: unknown key(s) {', '.join(sorted(ident_cfg))}")
+    lo, hi = NDO_RATIO_RANGE
     if ratio_max is not None and (isinstance(ratio_max, bool) or not isinstance(ratio_max, int | float)
-                                  or not (math.isfinite(ratio_max) and 0.02 <= ratio_max <= 10.0)):  # NDO_RATIO_RANGE
-        raise ParameterError(f"identify.ndo_ratio_max must be an NDO ratio in [0.02, 10], got {ratio_max!r}")
+                                  or not (math.isfinite(ratio_max) and lo <= ratio_max <= hi)):
+        raise ParameterError(f"identify.ndo_ratio_max must be an NDO ratio in [{lo:g}, {hi:g}], got {ratio_max!r}")
     pset = ParamSet(
         name=str(raw.get("name", path.stem if path else "unnamed")),
         description=str(raw.get("description", "")),

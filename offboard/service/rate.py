@@ -31,7 +31,8 @@ MAX_RATE_HZ = 1000.0
 RATE_TOLERANCE = 0.05  # re-discretize when the measured rate is this far from the design's
 
 
-async def measure_rate_and_carry_design(loop: FlightLoop, pset: ParamSet, config: RunConfig) -> float:
+async def measure_rate_and_carry_design(loop: FlightLoop, pset: ParamSet, config: RunConfig,
+                                        flavour: str) -> float:
     """The rate measured over ≥ 1 s of ATTITUDE; the loop's design carried to it if it is not the design's."""
     deadline = time.monotonic() + 5.0
     while loop.clock.window_s < 1.0:
@@ -49,7 +50,7 @@ async def measure_rate_and_carry_design(loop: FlightLoop, pset: ParamSet, config
         raise EngageError(
             f"ATTITUDE arrives at {rate:.1f} Hz: this service flies {MIN_RATE_HZ:g}-{MAX_RATE_HZ:g} Hz"
         )
-    slower_preset = _preset_for_slower_stream(pset, config, rate)
+    slower_preset = _preset_for_slower_stream(pset, config, rate, flavour)
     if slower_preset is not None:
         raise EngageError(
             f"ATTITUDE arrives at {rate:.1f} Hz, and {pset.name} is designed and checked at {1.0 / pset.ts_s:.0f} Hz: "
@@ -74,17 +75,17 @@ async def measure_rate_and_carry_design(loop: FlightLoop, pset: ParamSet, config
     return rate
 
 
-def _preset_for_slower_stream(pset: ParamSet, config: RunConfig, rate: float) -> tuple[float, str] | None:
+def _preset_for_slower_stream(pset: ParamSet, config: RunConfig, rate: float,
+                              flavour: str | None) -> tuple[float, str] | None:
     """Without --params, a flavour preset is not carried to a stream much slower than the rate its margins were
     checked at when a preset for a slower rate is shipped (D20): that one, (its rate, its name); else None."""
-    if not config.flavour_preset or rate * pset.ts_s > 1.0 - RATE_TOLERANCE:
+    if not config.flavour_preset or flavour is None or rate * pset.ts_s > 1.0 - RATE_TOLERANCE:
         return None
-    for flavour in ("px4", "ardupilot"):
-        presets = flavour_presets(config.output, flavour)
-        if pset.name in presets.values():
-            slower = [hz for hz in presets if hz <= rate * (1.0 + RATE_TOLERANCE)]
-            return (max(slower), presets[max(slower)]) if slower else None
-    return None
+    presets = flavour_presets(config.output, flavour)
+    slower = [hz for hz in presets if hz <= rate * (1.0 + RATE_TOLERANCE)]
+    if pset.name not in presets.values() or not slower:
+        return None
+    return max(slower), presets[max(slower)]
 
 
 async def change_rate(
@@ -104,7 +105,7 @@ async def change_rate(
         why = f"ATTITUDE came at {rate or 0:.1f} Hz"
     elif loop.in_control:
         why = "engaged meanwhile"
-    elif (slower := _preset_for_slower_stream(pset, config, rate)) is not None:
+    elif (slower := _preset_for_slower_stream(pset, config, rate, spec.name if spec else None)) is not None:
         why = (f"{pset.name} is designed and checked at {1.0 / pset.ts_s:.0f} Hz; at {slower[0]:g} Hz restart "
                f"with --rate {slower[0]:g} ({slower[1]})")
     if why is None:

@@ -137,7 +137,8 @@ class Supervisor:
             await self._handshake(unsub)
             assert self.spec is not None and self.loop is not None
             await check_configuration(self.session, self.spec, configure=self.config.configure)
-            self.measured_rate_hz = await measure_rate_and_carry_design(self.loop, self.pset, self.config)
+            self.measured_rate_hz = await measure_rate_and_carry_design(self.loop, self.pset, self.config,
+                                                                        self.spec.name)
             self._positioned = self.loop.vertical.has_position((self.loop.clock.last_ms or 0) / 1000.0)
             self._start_live()
             persist = asyncio.create_task(self.live.persist_forever()) if self.live is not None else None
