@@ -15,6 +15,11 @@ torque):
 * ArduCopter SITL — ``motor``: ``SIM_ENGINE_MUL`` 0.85 on ``SIM_ENGINE_FAIL`` motor 1 (a weak motor),
   ``twist``: ``SIM_TWIST_X``/``_Y``/``_Z`` body angular accelerations for ``SIM_TWIST_TIME`` (a torque
   disturbance straight onto the rigid body, like the paper's).
+* Both — ``gust``: the paper's own time-varying disturbance, eq. (30) as Sec. VI applies it from its 8th second
+  on, less its value there (so it starts from zero, without a step), streamed by the ground station at 25 Hz of
+  the autopilot's clock: on ArduCopter as ``SIM_TWIST_X``/``_Y`` at 0.1 rad/s² per N·m (``_Z`` a third of that;
+  −3.3 to +1.1 rad/s² over 20 s), on PX4 as ``CA_ROTOR0_CT`` × (1 + 0.006 per N·m) (rotor 0 given 80–125 % of
+  the thrust it needs). The values sent are written beside the ``.tlog`` (``gust-LAW.disturbance.csv``).
 
 Each run: `offboard run --engage` (with ``--arm --takeoff 5`` the first time), 8 s to settle, the disturbance
 set by a ground station on the SITL's GCS link, ``--hold-s`` of ATTITUDE as that ground station sees it, the
@@ -34,6 +39,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +47,7 @@ from typing import Any
 import numpy as np
 
 from offboard.link.ground_station import GroundStation, GroundStationError
+from sim_bridge.disturbance import eq30
 
 LAWS = {
     "ours": [],
@@ -53,8 +60,18 @@ LAWS = {
 @dataclass(frozen=True)
 class Disturbance:
     name: str
-    params: dict[str, float]  # set in this order (ArduPilot's engine failure needs its multiplier first)
+    params: dict[str, float]  # set in this order (ArduPilot's engine failure needs its multiplier first); also
+    # every parameter a schedule streams, so its type is known before the hold
     clear: dict[str, float]  # set after the hold, in this order
+    schedule: Callable[[float], dict[str, float]] | None = None  # seconds into the hold -> values, streamed
+
+
+GUST_EVERY_S = 0.04  # 25 Hz of PARAM_SET: each autopilot echoes every one as a PARAM_VALUE
+
+
+def gust(t: float) -> float:
+    """Eq. (30) from Sec. VI's 8th second on, less its value there: N·m, 0 at t = 0."""
+    return eq30(8.0 + t) - eq30(8.0)
 
 
 def disturbances(g: GroundStation) -> list[Disturbance]:
@@ -69,6 +86,8 @@ def disturbances(g: GroundStation) -> list[Disturbance]:
             Disturbance("motor", {"CA_ROTOR0_CT": 1.25 * ct}, {"CA_ROTOR0_CT": ct}),
             Disturbance("com", {k: v + 0.05 for k, v in px.items()}, px),
             Disturbance("yaw", {"CA_ROTOR0_KM": 2.0 * km}, {"CA_ROTOR0_KM": km}),
+            Disturbance("gust", {"CA_ROTOR0_CT": ct}, {"CA_ROTOR0_CT": ct},
+                        lambda t: {"CA_ROTOR0_CT": ct * (1.0 + 0.006 * gust(t))}),
         ]
     return [
         still,
@@ -77,6 +96,10 @@ def disturbances(g: GroundStation) -> list[Disturbance]:
         Disturbance("twist", {"SIM_TWIST_X": 3.0, "SIM_TWIST_Y": 3.0, "SIM_TWIST_Z": 1.0,
                               "SIM_TWIST_TIME": 600000},
                     {"SIM_TWIST_X": 0.0, "SIM_TWIST_Y": 0.0, "SIM_TWIST_Z": 0.0}),
+        Disturbance("gust", {"SIM_TWIST_X": 0.0, "SIM_TWIST_Y": 0.0, "SIM_TWIST_Z": 0.0, "SIM_TWIST_TIME": 600000},
+                    {"SIM_TWIST_X": 0.0, "SIM_TWIST_Y": 0.0, "SIM_TWIST_Z": 0.0},
+                    lambda t: {"SIM_TWIST_X": 0.1 * gust(t), "SIM_TWIST_Y": 0.1 * gust(t),
+                               "SIM_TWIST_Z": 0.1 / 3.0 * gust(t)}),
     ]
 
 
@@ -163,8 +186,11 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
             g.param(k, v)
         g.drain()
         wall0 = time.monotonic()
-        att = g.attitude(args.hold_s)
+        sent: list[tuple[float, dict[str, float]]] = []
+        att = g.attitude(args.hold_s, each=None if dist.schedule is None else streamer(g, dist.schedule, sent))
         wall = time.monotonic() - wall0
+        if sent:
+            write_sent(sent, out / f"{tag}.disturbance.csv")
         for k, v in dist.clear.items():
             g.param(k, v)
         row |= metrics(att, heading) if len(att) else {"error": "no ATTITUDE"}
@@ -175,6 +201,33 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
         s.stop()
         time.sleep(4.0)
     return row
+
+
+def streamer(g: GroundStation, schedule: Callable[[float], dict[str, float]],
+             sent: list[tuple[float, dict[str, float]]]) -> Callable[[float], None]:
+    """``each`` for :meth:`GroundStation.attitude`: the schedule's values, every GUST_EVERY_S of the autopilot's
+    clock from the first ATTITUDE of the hold; appends (autopilot time s, values) to ``sent``."""
+    start: list[float] = []
+
+    def each(t_boot: float) -> None:
+        if not start:
+            start.append(t_boot)
+        t = t_boot - start[0]
+        if sent and t < sent[-1][0] - start[0] + GUST_EVERY_S - 0.005:  # ATTITUDE's own jitter
+            return
+        values = schedule(t)
+        for k, v in values.items():
+            g.send_param(k, v)
+        sent.append((t_boot, values))
+
+    return each
+
+
+def write_sent(sent: list[tuple[float, dict[str, float]]], path: Path) -> None:
+    names = list(sent[0][1])
+    lines = [",".join(["time_boot_s", *names])]
+    lines += [",".join([f"{t:.3f}", *(f"{v[n]:.6g}" for n in names)]) for t, v in sent]
+    path.write_text("\n".join(lines) + "\n")
 
 
 def table(rows: list[dict[str, Any]]) -> str:

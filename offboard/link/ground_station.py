@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -47,6 +47,7 @@ class GroundStation:
         self.sysid: int = hb.get_srcSystem()
         self.flavour = flavour_for_autopilot(hb.autopilot).name
         self.m.target_system, self.m.target_component = self.sysid, 1
+        self._ptypes: dict[str, int] = {}
         for msgid, hz in streams.items():
             self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msgid, 1e6 / hz)
 
@@ -111,10 +112,24 @@ class GroundStation:
             p = self._param_value(name, 1.0)
             if p is None:
                 continue
+            self._ptypes[name] = int(p.param_type)
             if value is None or ptype is not None:
                 return decode_param_value(self.flavour, p.param_value, p.param_type)
             ptype = p.param_type  # known now: set it next round
         raise GroundStationError(f"no PARAM_VALUE for {name} after {tries} tries")
+
+    def send_param(self, name: str, value: float) -> None:
+        """Set ``name`` without waiting for the autopilot's confirmation (a disturbance streamed while ATTITUDE is
+        read: :meth:`attitude`'s ``each``), in the type :meth:`param` last saw for it, or read now if none (which
+        skips the messages that arrive meanwhile: read or set it once before streaming). The echoes are left unread."""
+        ptype = self._ptypes.get(name)
+        if ptype is None:
+            self.m.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
+            p = self._param_value(name, 2.0)
+            if p is None:
+                raise GroundStationError(f"no PARAM_VALUE for {name}")
+            ptype = self._ptypes[name] = int(p.param_type)
+        self.m.mav.param_set_send(self.sysid, 1, name.encode(), encode_param_value(self.flavour, value, ptype), ptype)
 
     def _param_value(self, name: str, timeout_s: float) -> Any:
         deadline = time.monotonic() + timeout_s
@@ -136,15 +151,19 @@ class GroundStation:
                 out.append(msg)
         return out
 
-    def attitude(self, seconds: float, *, max_wall_factor: float = 3.0) -> np.ndarray:
+    def attitude(self, seconds: float, *, max_wall_factor: float = 3.0,
+                 each: Callable[[float], None] | None = None) -> np.ndarray:
         """Rows (t s, roll, pitch, yaw rad) of ATTITUDE covering ``seconds`` of the autopilot's clock
-        (time_boot_ms), in at most ``max_wall_factor`` times that of wall time."""
+        (time_boot_ms), in at most ``max_wall_factor`` times that of wall time. ``each`` is called with every
+        row's time (s, the autopilot's clock) as it arrives: a schedule kept on the vehicle's clock."""
         rows: list[tuple[float, float, float, float]] = []
         deadline = time.monotonic() + max_wall_factor * seconds
         while (left := deadline - time.monotonic()) > 0:
             a = self.m.recv_match(type="ATTITUDE", blocking=True, timeout=min(left, 1.0))
             if a is not None and a.get_srcComponent() == 1 and a.get_srcSystem() == self.sysid:
                 rows.append((a.time_boot_ms / 1000.0, a.roll, a.pitch, a.yaw))
+                if each is not None:
+                    each(rows[-1][0])
                 if rows[-1][0] - rows[0][0] >= seconds:
                     break
         return np.array(rows).reshape(-1, 4)

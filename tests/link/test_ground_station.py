@@ -73,3 +73,28 @@ def test_attitude_is_streamed_as_asked_and_timed_by_the_vehicle(start_bridge: Ca
 def test_no_autopilot_is_a_clear_error() -> None:
     with pytest.raises(GroundStationError, match="no HEARTBEAT from an autopilot"):
         GroundStation(f"udpin:127.0.0.1:{free_port()}", timeout_s=1.0)
+
+
+def test_a_parameter_streamed_while_attitude_is_read(start_bridge: Callable[..., Bridge]) -> None:
+    """The benchmark's time-varying disturbance: one unconfirmed PARAM_SET per ATTITUDE row, scheduled on the
+    vehicle's clock, and the ATTITUDE stream read undisturbed meanwhile; the last value sent is the one set."""
+    g = station(start_bridge, "ardupilot")
+    sent: list[tuple[float, float]] = []
+
+    def each(t: float) -> None:
+        value = round(0.5 + t - (sent[0][0] if sent else t), 3)
+        g.send_param("SIM_DIST_AMP", value)
+        sent.append((t, value))
+
+    try:
+        g.drain()
+        att = g.attitude(2.0, each=each)
+        assert len(sent) == len(att) and sent[0][1] == 0.5
+        assert [t for t, _ in sent] == pytest.approx(att[:, 0])
+        rate = (len(att) - 1) / (att[-1, 0] - att[0, 0])
+        assert 35.0 < rate < 45.0, rate
+        assert g.param("SIM_DIST_AMP") == pytest.approx(sent[-1][1], abs=1e-6)
+        with pytest.raises(GroundStationError, match="NO_SUCH_PARAM"):
+            g.send_param("NO_SUCH_PARAM", 1.0)
+    finally:
+        g.close()
