@@ -22,6 +22,7 @@ PER_SAMPLE_PATH = [
     "offboard/control/kinematics.py",
     "offboard/control/model.py",
     "offboard/control/ndo.py",
+    "offboard/control/notch.py",
     "offboard/control/precontroller.py",
     "offboard/link/frames.py",
     "offboard/service/flight.py",

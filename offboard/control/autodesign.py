@@ -131,7 +131,8 @@ class Choice:
 
 
 def candidate_spec(base: DesignSpec, omega: float, ratio: float, ts_s: float) -> DesignSpec:
-    """The ladder's rung ω with NDO ratio ``ratio``, in the base's numerator and pre-controller forms."""
+    """The ladder's rung ω with NDO ratio ``ratio``, in the base's numerator and pre-controller forms, with its
+    notch on d̂."""
     return DesignSpec.from_poles(
         ts_s=ts_s,
         model_poles_rad_s=[-2.0 * omega, -2.0 * omega],
@@ -140,6 +141,8 @@ def candidate_spec(base: DesignSpec, omega: float, ratio: float, ts_s: float) ->
         rho1=base.rho[0],
         model_numerator="unity_dc",
         precontroller=base.precontroller,
+        ndo_notch_hz=base.ndo_notch_hz,  # the base's notch on d̂ (D21) is checked with the poles it will fly with
+        ndo_notch_bw_hz=base.ndo_notch_bw_hz,
     )
 
 

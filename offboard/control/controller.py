@@ -21,6 +21,7 @@ from offboard.control.design import AxisDesigns, ControllerDesign
 from offboard.control.errors import DesignError, ParameterError
 from offboard.control.model import PlantModel, Vec3
 from offboard.control.ndo import DisturbanceObserver
+from offboard.control.notch import NotchFilter
 from offboard.control.precontroller import PreController
 
 __all__ = [
@@ -91,6 +92,7 @@ class AttitudeController:
         "_model",
         "_ndo",
         "_nmax",
+        "_notch",
         "_p_gain",
         "_pre",
         "_rho",
@@ -156,6 +158,8 @@ class AttitudeController:
         bound = tuple(b * ts * ts for b in d_hat_bound_rad_s2)
         gains = [d.spec.ndo_gain for d in designs.axes]
         self._ndo = DisturbanceObserver((gains[0], gains[1], gains[2]), bound)  # type: ignore[arg-type]
+        notches = [(d.spec.ndo_notch_hz, d.spec.ndo_notch_bw_hz) for d in designs.axes]
+        self._notch = NotchFilter((notches[0], notches[1], notches[2]), ts)  # on the d̂ the law uses (D21)
         self._pre = PreController(designs)
         self._hold_zero = (False, False, False)
         self._filter = AttitudeFilter(attitude_filter_s, ts, learn_bias=attitude_bias)
@@ -205,6 +209,7 @@ class AttitudeController:
         and the attitude filter."""
         self._filter.reset()
         self._ndo.reset()
+        self._notch.reset()
         self._pre.reset()
         self._history = deque([(0.0, 0.0, 0.0)] * self._nmax)
         self._last_u = None
@@ -219,6 +224,7 @@ class AttitudeController:
         an integrator started at zero adds to the initial-condition response.
         """
         self._ndo.reset()
+        self._notch.reset()
         self._filter.reset()
         ang = meas.euler_rad
         if not all(math.isfinite(a) for a in ang):
@@ -277,6 +283,7 @@ class AttitudeController:
         if abs(new._ts - self._ts) > 1e-12 * self._ts:
             raise DesignError("the sampling time cannot change by a retune; build a new controller")
         new._ndo.take_state(self._ndo)
+        new._notch.take_state(self._notch, new._ndo.estimate)
         new._filter.take_state(self._filter)
         old = list(self._history)
         n = new._nmax
@@ -315,7 +322,7 @@ class AttitudeController:
 
         d_ndo = self._ndo.update(x2)
         if self._source == "ndo":
-            d_hat = d_ndo
+            d_hat = self._notch.update(d_ndo) if self._notch.active else d_ndo
         elif self._source == "known":
             if known_disturbance_rad_s2 is None:
                 raise ParameterError("disturbance='known' needs known_disturbance_rad_s2 at every step")

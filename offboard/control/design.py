@@ -27,6 +27,7 @@ from typing import Any, Literal
 import numpy as np
 
 from offboard.control.errors import DesignError, ParameterError
+from offboard.control.notch import notch_coefficients
 from offboard.control.stability import jury_stable, map_pole, quadratic_roots
 
 __all__ = [
@@ -57,7 +58,8 @@ class DesignSpec:
 
     ``rho`` = (ρ1, ρ2, ρ3) of eqs. (24)–(26); ``closed_loop_den`` = (α1, α2) of eq. (28);
     ``closed_loop_numerator`` = N_C (None: the offset-free choice N_C = 1 + α1 + α2, Sec. V);
-    ``model_numerator`` = b0 of G(z) = b0/(ρ1 z² + ρ2 z + ρ3); ``ndo_gain`` = L of eqs. (13)–(14).
+    ``model_numerator`` = b0 of G(z) = b0/(ρ1 z² + ρ2 z + ρ3); ``ndo_gain`` = L of eqs. (13)–(14);
+    ``ndo_notch_hz`` / ``ndo_notch_bw_hz``: a notch on the d̂ the law uses (0 = none; D21, :mod:`.notch`).
     """
 
     ts_s: float
@@ -67,6 +69,8 @@ class DesignSpec:
     model_numerator: float = 1.0
     closed_loop_numerator: float | None = None
     precontroller: PreControllerForm = "matched"
+    ndo_notch_hz: float = 0.0
+    ndo_notch_bw_hz: float = 0.0
 
     def __post_init__(self) -> None:
         ts = _finite("ts_s", self.ts_s)
@@ -88,6 +92,11 @@ class DesignSpec:
             raise DesignError("model numerator b0 = 0: the new input v would have no effect")
         if self.precontroller not in ("matched", "printed"):
             raise ParameterError(f"design.precontroller must be 'matched' or 'printed', got {self.precontroller!r}")
+        if self.ndo_notch_hz != 0.0:  # 0 = no notch, whatever the bandwidth (a GCS may set the bandwidth first)
+            try:
+                notch_coefficients(self.ndo_notch_hz, self.ndo_notch_bw_hz, ts)
+            except DesignError as exc:
+                raise DesignError(f"design.ndo_notch_hz / ndo_notch_bw_hz: {exc}") from None
 
     # -- alternative constructor ------------------------------------------------------------
     @classmethod
@@ -101,6 +110,8 @@ class DesignSpec:
         rho1: float = 1.0,
         model_numerator: float | Literal["unity_dc"] = "unity_dc",
         precontroller: PreControllerForm = "matched",
+        ndo_notch_hz: float = 0.0,
+        ndo_notch_bw_hz: float = 0.0,
     ) -> DesignSpec:
         """A design from continuous-time pole locations (rad/s), discretized with z = e^{sT}."""
         ts = _finite("ts_s", ts_s)
@@ -120,6 +131,8 @@ class DesignSpec:
             ndo_gain=1.0 - math.exp(lam * ts),
             model_numerator=b0,
             precontroller=precontroller,
+            ndo_notch_hz=float(ndo_notch_hz),
+            ndo_notch_bw_hz=float(ndo_notch_bw_hz),
         )
 
     @classmethod
@@ -137,6 +150,8 @@ class DesignSpec:
                     rho1=data.pop("rho1", 1.0),
                     model_numerator=b0,
                     precontroller=data.pop("precontroller", "matched"),
+                    ndo_notch_hz=data.pop("ndo_notch_hz", 0.0),
+                    ndo_notch_bw_hz=data.pop("ndo_notch_bw_hz", 0.0),
                 )
             else:
                 b0 = data.pop("model_numerator", 1.0)
@@ -151,6 +166,8 @@ class DesignSpec:
                     model_numerator=b0,
                     closed_loop_numerator=data.pop("closed_loop_numerator", None),
                     precontroller=data.pop("precontroller", "matched"),
+                    ndo_notch_hz=float(data.pop("ndo_notch_hz", 0.0)),
+                    ndo_notch_bw_hz=float(data.pop("ndo_notch_bw_hz", 0.0)),
                 )
         except KeyError as exc:
             raise ParameterError(f"design: missing key {exc.args[0]!r}") from None
@@ -230,6 +247,8 @@ class ControllerDesign:
             return [z.real if abs(z.imag) < 1e-12 else [z.real, z.imag] for z in zs]
 
         ts = self.ts_s
+        notch = ({"ndo_notch_hz": self.spec.ndo_notch_hz, "ndo_notch_bw_hz": self.spec.ndo_notch_bw_hz}
+                 if self.spec.ndo_notch_hz else {})
         return {
             "ts_s": ts,
             "rho": list(self.spec.rho),
@@ -246,6 +265,7 @@ class ControllerDesign:
             "precontroller_form": self.spec.precontroller,
             "ndo_gain": self.spec.ndo_gain,
             "ndo_pole": self.ndo_pole,
+            **notch,
         }
 
 

@@ -217,6 +217,9 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
         poles = {"model_poles_rad_s": [-2.0 * c.bandwidth_rad_s] * 2,
                  "closed_loop_poles_rad_s": [-c.bandwidth_rad_s] * 2,
                  "ndo_pole_rad_s": round(-c.ndo_ratio * c.bandwidth_rad_s, 6)}
+        if base.design_spec.ndo_notch_hz:  # the base's notch on d̂ (D21): the choice was checked with it
+            spec = base.design_spec
+            poles |= {"ndo_notch_hz": spec.ndo_notch_hz, "ndo_notch_bw_hz": spec.ndo_notch_bw_hz}
         if name == "roll_pitch":
             design |= poles | {"model_numerator": "unity_dc", "precontroller": base.design_spec.precontroller}
             if base.design_spec.rho[0] != 1.0:

@@ -114,6 +114,10 @@ def _specs(v: Mapping[str, float]) -> list[ParamSpec]:
             f(f"CL_P1{x}", v[f"CL_P1{x}"], -5000.0, 0.0,
               description=f"closed-loop pole 1, {axes}, rad/s (0: not two real poles)"),
             f(f"CL_P2{x}", v[f"CL_P2{x}"], -5000.0, 0.0, description=f"closed-loop pole 2, {axes}, rad/s"),
+            f(f"NDO_NTCH_HZ{x}", v[f"NDO_NTCH_HZ{x}"], 0.0, 500.0,
+              description=f"notch on the d-hat the law uses, {axes}, Hz (0 off; D21), below the Nyquist rate"),
+            f(f"NDO_NTCH_BW{x}", v[f"NDO_NTCH_BW{x}"], 0.0, 1000.0,
+              description=f"that notch's bandwidth, {axes}, Hz (at most twice its frequency)"),
         ]
 
     specs = [
@@ -191,7 +195,8 @@ class Tuner:
             self._rho1[x] = r1
             self._unity_dc[x] = abs(spec.model_numerator - (r1 + r2 + r3)) <= 1e-9 * max(1.0, abs(spec.model_numerator))
             v |= {f"NDO_L{x}": spec.ndo_gain, f"MDL_A1{x}": r2 / r1, f"MDL_A2{x}": r3 / r1,
-                  f"CL_A1{x}": spec.closed_loop_den[0], f"CL_A2{x}": spec.closed_loop_den[1]}
+                  f"CL_A1{x}": spec.closed_loop_den[0], f"CL_A2{x}": spec.closed_loop_den[1],
+                  f"NDO_NTCH_HZ{x}": spec.ndo_notch_hz, f"NDO_NTCH_BW{x}": spec.ndo_notch_bw_hz}
         delays = inner.delays_s if output != "actuator" else (0.0, 0.0, 0.0)
         v |= {
             "NDO_ON": 1,
@@ -334,7 +339,8 @@ class Tuner:
         where = "" if not x else "yaw: "
         try:
             spec: DesignSpec = replace(base, ts_s=self.ts_s, rho=rho, closed_loop_den=(v[f"CL_A1{x}"], v[f"CL_A2{x}"]),
-                                       ndo_gain=v[f"NDO_L{x}"], model_numerator=b0)
+                                       ndo_gain=v[f"NDO_L{x}"], model_numerator=b0,
+                                       ndo_notch_hz=v[f"NDO_NTCH_HZ{x}"], ndo_notch_bw_hz=v[f"NDO_NTCH_BW{x}"])
             design = design_controller(spec)
         except ControlError as exc:
             raise ParamError(f"{where}{exc}") from None

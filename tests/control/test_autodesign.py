@@ -83,18 +83,18 @@ def test_a_slowed_observer_keeps_the_loop_and_is_checked_like_a_rung() -> None:
 def test_the_base_sets_cap_bounds_the_ratio_and_the_file_says_so() -> None:
     """ArduCopter SITL's roll loop at 250 Hz (tau 15 ms + 24 ms): the noise rule gives NDO above x1 on the
     -16 rad/s rung (x1.7 with the residual flown); on the base rates_ardupilot_250hz ([identify] ndo_ratio_max
-    = 1, D20) identify takes x1: -16 rad/s."""
+    = 1.375, D20/D21) identify takes x1.375: -22 rad/s, checked with the base's notch on d̂."""
     from offboard.control.autodesign import choose_axis
     from offboard.control.params import load_param_set
 
     base = load_param_set("rates_ardupilot_250hz")
-    assert base.ndo_ratio_max == 1.0
+    assert base.ndo_ratio_max == 1.375 and base.design_spec.ndo_notch_hz == 18.0
     loop = AxisLoop("rates", 0.024, 1.017, tau_s=0.0153, residual=0.004)
     free = choose_axis(loop, base.design_spec, 0.004, ladder=(16.0,))
     capped = choose_axis(loop, base.design_spec, 0.004, ladder=(16.0,), ratio_max=base.ndo_ratio_max)
     assert free.ndo_ratio > 1.0 and "capped" not in free.record()["rule"]  # the noise rule's (1.7 in flight)
-    assert capped.ndo_ratio == 1.0 and capped.record()["ndo_pole_rad_s"] == -16.0
-    assert "capped at x1 its loop by the base set" in capped.record()["rule"]
+    assert capped.ndo_ratio == 1.375 and capped.record()["ndo_pole_rad_s"] == -22.0
+    assert "capped at x1.375 its loop by the base set" in capped.record()["rule"]
     above = choose_axis(loop, base.design_spec, 0.004, ladder=(16.0,), ratio_max=5.0)
     assert above.ndo_ratio == free.ndo_ratio and above.capped_at is None  # a cap above the rule's ratio does not bind
     assert NDO_RATIO_RANGE == (0.02, 10.0)  # the range params.py checks [identify] ndo_ratio_max against

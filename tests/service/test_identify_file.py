@@ -48,4 +48,10 @@ def test_the_file_states_the_rate_it_was_identified_at(base_name: str, rate_hz: 
     assert flown.ts_s == pytest.approx(ts_s, abs=1e-6)  # what `offboard run --params` asks the autopilot for
     assert written["identification"]["attitude_rate_hz"] == round(rate_hz, 2)
     if base.ndo_ratio_max is not None:  # the base's cap goes with the file (D20)
-        assert written["identify"] == {"ndo_ratio_max": 1.0} and flown.ndo_ratio_max == 1.0
+        assert written["identify"] == {"ndo_ratio_max": base.ndo_ratio_max}
+        assert flown.ndo_ratio_max == base.ndo_ratio_max
+    # and its notch on d̂ (D21), on roll/pitch and, through [design]'s keys, on yaw
+    notch = (base.design_spec.ndo_notch_hz, base.design_spec.ndo_notch_bw_hz)
+    assert (flown.design_spec.ndo_notch_hz, flown.design_spec.ndo_notch_bw_hz) == notch
+    assert flown.yaw_design_spec is not None and flown.yaw_design_spec.ndo_notch_hz == notch[0]
+    assert (notch[0] > 0) == (base_name == "rates_ardupilot_250hz")

@@ -186,6 +186,29 @@ def d_hat_after_a_push(v: Vehicle, seconds: float = 0.4, hz: float = 25.0) -> fl
     return sum(values) / len(values)
 
 
+def test_a_notch_on_d_hat_is_set_live_bandwidth_first_and_one_beyond_nyquist_is_refused(
+    vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
+) -> None:
+    """D21 from a ground station: the notch is off in the preset (0 Hz); its bandwidth alone changes nothing, then
+    its frequency switches it on mid-flight; at 100 Hz a 60 Hz notch (above Nyquist) and a bandwidth beyond twice
+    the frequency are refused with the reason and the value flown echoed."""
+    v, s = fly(vehicle, service, "--tune-state", str(tmp_path / "state.toml"))
+    before = fetch_all(v)
+    assert float(before["NDO_NTCH_HZ"].param_value) == 0.0 and "NDO_NTCH_BW_Y" in before
+    assert set_param(v, "NDO_NTCH_BW", 10.0)[0] == pytest.approx(10.0)
+    assert set_param(v, "NDO_NTCH_HZ", 18.0)[0] == pytest.approx(18.0)
+    s.wait_for(r"parameter NDO_NTCH_HZ = 18 applied", 5)
+    for name, bad, reason in (("NDO_NTCH_HZ", 60.0, "below the Nyquist rate 50 Hz"),
+                              ("NDO_NTCH_BW", 40.0, "at most twice its frequency")):
+        echoed, texts = set_param(v, name, bad)
+        assert echoed == pytest.approx(18.0 if name == "NDO_NTCH_HZ" else 10.0), (name, echoed)
+        texts += statustexts(v, 0.3)
+        assert reason in "".join(texts), (name, texts)  # STATUSTEXT carries it in 50-character pieces
+    roll = [math.degrees(m.roll) for m in v.attitudes(1.0) if m.get_type() == "ATTITUDE"]
+    assert roll and max(abs(r) for r in roll) < 2.0  # flying level with the notch
+    assert s.proc.poll() is None
+
+
 @pytest.mark.long
 def test_an_ndo_gain_set_mid_flight_changes_how_fast_the_estimate_converges(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
