@@ -44,7 +44,7 @@ from offboard.control.errors import DesignError
 from offboard.control.identify import LoopFit, fit_first_order, fit_second_order
 from offboard.control.model import Vec3
 from offboard.control.params import ParamSet, parse_param_set, resolve_param_path
-from offboard.control.still_air import BACKOFF, MAX_TRIES, Hold, StillAirTry, hold_of
+from offboard.control.still_air import BACKOFF, MAX_TRIES, StillAirTry, hold_of, mode_of
 from offboard.errors import IdentificationError, UsageError
 from offboard.service.flight import Excitation, ExcitationLog
 from offboard.service.gyro_filter import read_gyro_lowpass
@@ -270,7 +270,7 @@ def _write_atomically(path: Path, data: dict[str, Any]) -> None:
 STILL_SETTLE_S = 1.0  # after each switch (design, NDO off), before a still-air window counts
 
 
-async def _hold(sup: Supervisor, seconds: float) -> Hold:
+async def _hold(sup: Supervisor, seconds: float) -> list[Vec3]:
     """The hold's errors over ``seconds`` of the autopilot's clock, after :data:`STILL_SETTLE_S`."""
     loop = sup.loop
     assert loop is not None
@@ -297,7 +297,9 @@ async def _hold(sup: Supervisor, seconds: float) -> Hold:
             await asyncio.sleep(0.05)
     finally:
         loop.error_tap = None
-    return hold_of(errors)
+    if not errors:
+        raise IdentificationError("the still-air check received no attitude (is ATTITUDE streaming?)")
+    return errors
 
 
 async def _fly_still(sup: Supervisor, flown: ParamSet, chosen: dict[str, Choice], seconds: float) -> StillAirTry:
@@ -313,14 +315,22 @@ async def _fly_still(sup: Supervisor, flown: ParamSet, chosen: dict[str, Choice]
     tuner.apply_all({"NDO_ON": 0})
     without = await _hold(sup, seconds)
     tilt, yaw = chosen["roll_pitch"], chosen["yaw"]
-    return StillAirTry(-tilt.ndo_ratio * tilt.bandwidth_rad_s, -yaw.ndo_ratio * yaw.bandwidth_rad_s, with_ndo, without)
+    rate = sup.measured_rate_hz or 1.0 / loop.controller.ts_s
+    return StillAirTry(-tilt.ndo_ratio * tilt.bandwidth_rad_s, -yaw.ndo_ratio * yaw.bandwidth_rad_s,
+                       hold_of(with_ndo), hold_of(without), mode_of(with_ndo, without, rate))
 
 
 def _describe_try(t: StillAirTry) -> str:
     r = t.record()
-    return (f"still air, NDO {r['ndo_pole_rad_s']:g} / yaw {r['yaw_ndo_pole_rad_s']:g} rad/s: tilt RMS "
+    text = (f"still air, NDO {r['ndo_pole_rad_s']:g} / yaw {r['yaw_ndo_pole_rad_s']:g} rad/s: tilt RMS "
             f"{r['tilt_rms_deg']:.4f} deg ({r['tilt_rms_no_ndo_deg']:.4f} without the NDO), yaw "
             f"{r['yaw_rms_deg']:.4f} deg ({r['yaw_rms_no_ndo_deg']:.4f}): {r['verdict']}")
+    m = t.mode
+    if m is not None and m.excited:  # what the fit cannot hold, measured (still_air.py); a notch is the user's call
+        text += (f"; the observer excites a {m.freq_hz:.1f} Hz mode of the loop below ({100 * m.share:.0f} % of the "
+                 f"tilt power, {min(m.excess, 999.0):.0f}x the power there without it): a notch on d-hat there is "
+                 "[design] ndo_notch_hz / ndo_notch_bw_hz (D21)")
+    return text
 
 
 async def _still_air_check(sup: Supervisor, cfg: IdentifyConfig, fits: dict[int, LoopFit],

@@ -87,3 +87,23 @@ def test_the_fast_observer_is_the_gyro_filters_mode_and_the_slowed_one_is_not(tr
     assert 14.0 <= fast["peak_hz"] <= 19.0, fast  # below the 20 Hz cutoff, as on 12-22 (16.3 Hz)
     assert slow["on"] <= 1.5 * slow["off"], slow  # 0.0026 against 0.0036 deg: kept
     assert fast["off"] == pytest.approx(slow["off"], rel=0.5)  # the same hold without the observer
+
+
+def test_identifys_mode_finder_names_the_filters_mode_in_both_designs() -> None:
+    """offboard.control.still_air.mode_of on the recorded windows (errors = level − angle): with −84 the 16 Hz
+    mode is nearly all of the tilt power; with −50, which the RMS check kept, it is still there (≥ 30 % of the
+    power, many times the no-NDO window's) — what identify now reports, with where a notch would go (D21)."""
+    from offboard.control.still_air import mode_of
+
+    marks, att = _recording()
+    designs = [(t, v) for t, n, v in marks if n == "NDO_L"]
+    offs = [t for t, n, v in marks if n == "NDO_ON" and v == 0.0]
+    modes = []
+    for (t_on, _), t_off in zip(designs, offs, strict=True):
+        on, off = ([(-r[1], -r[2], 0.0) for r in _window(att, t)] for t in (t_on, t_off))
+        modes.append((mode_of(on, off, 100.0), mode_of(off, off, 100.0)))
+    (fast, fast_alone), (slow, _) = modes
+    assert fast is not None and slow is not None and fast_alone is not None
+    assert fast.excited and 14.0 <= fast.freq_hz <= 19.0 and fast.share > 0.9, fast
+    assert slow.excited and 14.0 <= slow.freq_hz <= 19.0 and slow.share >= 0.3, slow
+    assert not fast_alone.excited  # a window against itself: no excess

@@ -67,6 +67,7 @@ def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_
     # without noise holds still: nothing to slow)
     (still,) = raw["identification"]["still_air"]
     assert still["verdict"] == "kept" and still["samples"] >= 450  # 5 s of 100 Hz
+    assert 4.0 <= still["mode_hz"] <= 45.0 and "excites" not in output  # looked for a mode (D21), none excited
     assert still["ndo_pole_rad_s"] == raw["design"]["ndo_pole_rad_s"]
     assert "flying the design in still air: 5 s with the NDO, 5 s without" in output
     pset = load_param_set(out)  # the core's checks pass
