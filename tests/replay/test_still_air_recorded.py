@@ -25,13 +25,13 @@ NAME = "ap_identify_still_air"
 SETTLE_S, WINDOW_S = 1.0, 5.0
 
 
-def _recording() -> tuple[list[tuple[float, str, float]], np.ndarray]:
+def _recording(name: str = NAME) -> tuple[list[tuple[float, str, float]], np.ndarray]:
     """(our PARAM_VALUE announcements of NDO_L / NDO_ON as (autopilot s, name, value); ATTITUDE rows
     (autopilot s, roll, pitch) of the vehicle)."""
     marks: list[tuple[float, str, float]] = []
     rows: list[tuple[float, float, float]] = []
     boot_minus_unix: float | None = None  # the autopilot's clock against the tlog's, from its last ATTITUDE
-    for msg in frames(NAME):
+    for msg in frames(name):
         kind = msg.get_type()
         if kind == "ATTITUDE" and msg.get_srcComponent() == 1:
             t = msg.time_boot_ms / 1000.0
@@ -107,3 +107,32 @@ def test_identifys_mode_finder_names_the_filters_mode_in_both_designs() -> None:
     assert fast.excited and 14.0 <= fast.freq_hz <= 19.0 and fast.share > 0.9, fast
     assert slow.excited and 14.0 <= slow.freq_hz <= 19.0 and slow.share >= 0.3, slow
     assert not fast_alone.excited  # a window against itself: no excess
+
+
+@pytest.mark.parametrize(("name", "notch"), [("ap_identify_250hz_no_notch", False), ("ap_identify_250hz_notch", True)])
+def test_at_250_hz_the_mode_is_excited_without_the_notch_and_not_with_it(name: str, notch: bool) -> None:
+    """identify at 250 Hz on ArduCopter SITL (2026-12-24 22:56 and 23:00 UTC): on a base without a notch (the
+    shipped 250 Hz preset with its notch removed and its bound at 10) it chose NDO −25.6 rad/s and its check named
+    a 16.8 Hz mode (81 % and 51 % of the tilt power, 147x and 68x the no-NDO window's); on the shipped base (NDO
+    −22, the notch at 18 Hz, D21) the largest peak above 4 Hz was about as large without the observer (1.4–1.5x):
+    not excited, and the kept try held the tilt as without the observer (0.0022 against 0.0023°)."""
+    from offboard.control.still_air import mode_of
+
+    marks, att = _recording(name)
+    ons = [t for t, n, v in marks if n == "NDO_ON" and v == 1.0]
+    offs = [t for t, n, v in marks if n == "NDO_ON" and v == 0.0]
+    assert len(ons) == 2 and len(offs) == 2, marks  # two designs, each flown with its observer and without
+    rate = (len(att) - 1) / (att[-1, 0] - att[0, 0])
+    assert rate == pytest.approx(250.0, rel=0.01)
+    for t_on, t_off in zip(ons, offs, strict=True):
+        on, off = ([(-r[1], -r[2], 0.0) for r in _window(att, t)] for t in (t_on, t_off))
+        assert len(on) > 1200 and len(off) > 1200  # 5 s at 250 Hz
+        m = mode_of(on, off, 250.0)
+        assert m is not None
+        if notch:
+            assert not m.excited and m.excess < 3.0, m
+        else:
+            assert m.excited and 16.0 <= m.freq_hz <= 18.0 and m.excess > 20.0, m
+    if notch:
+        last_on, last_off = (_window(att, t) for t in (ons[-1], offs[-1]))
+        assert _tilt_rms_deg(last_on) <= 1.2 * _tilt_rms_deg(last_off)
