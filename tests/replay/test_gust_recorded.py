@@ -15,6 +15,8 @@ The injected values are the autopilot's own echoes, the high-pass is scipy's; no
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy import signal
@@ -62,3 +64,37 @@ def test_the_observer_estimates_the_paper_disturbance_as_arducopters_loop_passes
     assert 1.0 <= omega <= 3.0, omega
     gain = np.polyfit(_high_pass(injected, omega)[window], seen[window], 1)[0]
     assert 0.6 <= gain <= 1.1, gain
+
+
+def test_on_px4_the_observer_estimates_the_injected_allocation_error_itself() -> None:
+    """PX4 SIH's gust flight of ours (`px4_gust_ours`, preset `rates_px4`, 2026-12-24 22:01 UTC): eq. (30) as
+    CA_ROTOR0_CT × (1 + 0.006 per N·m), the values the benchmark sent in the CSV beside it (PX4 echoed few of them).
+    Rotor 0 then gets 1/(1 + 0.006·d) of the thrust the allocation meant: a roll and pitch torque of opposite
+    signs on the two axes (rotor 0 sits front right). Unlike ArduCopter's, PX4's rate loop leaves the slow part:
+    d̂ follows the injected error itself (|correlation| ≥ 0.6, the two axes' signs opposite), and a high-pass of it
+    explains d̂ no better."""
+    csv = np.loadtxt(Path(__file__).resolve().parents[1] / "data" / "sitl" / "px4_gust_ours.disturbance.csv",
+                     delimiter=",", skiprows=1)
+    boot_to_unix: list[tuple[float, float]] = []
+    dhat: dict[str, list[tuple[float, float]]] = {"DHAT_R": [], "DHAT_P": []}
+    for m in frames("px4_gust_ours"):
+        if m.get_type() == "ATTITUDE":
+            boot_to_unix.append((m.time_boot_ms / 1000.0, m._timestamp))
+        elif m.get_type() == "NAMED_VALUE_FLOAT" and m.name in dhat:
+            dhat[m.name].append((m._timestamp, float(m.value)))
+    clock = np.array(boot_to_unix)
+    sent_at = np.interp(csv[:, 0], clock[:, 0], clock[:, 1])  # the autopilot's clock onto the recording's
+    thrust_error = 1.0 / (csv[:, 1] / csv[0, 1]) - 1.0  # rotor 0's thrust over what the allocation meant, − 1
+    assert len(csv) > 400 and thrust_error.min() < -0.05 and thrust_error.max() > 0.15
+    grid = np.arange(sent_at[0] - 2.0, sent_at[-1], GRID_S)
+    injected = np.interp(grid, sent_at, thrust_error, left=0.0, right=0.0)
+    window = (grid > sent_at[0] + 1.0) & (grid < sent_at[-1])
+    corr = {}
+    for name, rows in dhat.items():
+        y = np.array(rows)
+        seen = np.interp(grid, y[:, 0], y[:, 1])
+        corr[name] = np.corrcoef(injected[window], seen[window])[0, 1]
+        high_passed = np.corrcoef(_high_pass(injected, 1.0)[window], seen[window])[0, 1]
+        assert abs(high_passed) < abs(corr[name]), (name, high_passed, corr[name])
+    assert min(abs(c) for c in corr.values()) >= 0.6, corr
+    assert corr["DHAT_R"] * corr["DHAT_P"] < 0, corr
