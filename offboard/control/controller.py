@@ -321,8 +321,10 @@ class AttitudeController:
             return self._invalid(error)
 
         d_ndo = self._ndo.update(x2)
+        if self._notch.active:  # run whatever the source: switched back on (NDO_ON), its state is current
+            d_ndo = self._notch.update(d_ndo)
         if self._source == "ndo":
-            d_hat = self._notch.update(d_ndo) if self._notch.active else d_ndo
+            d_hat = d_ndo
         elif self._source == "known":
             if known_disturbance_rad_s2 is None:
                 raise ParameterError("disturbance='known' needs known_disturbance_rad_s2 at every step")

@@ -94,3 +94,30 @@ def test_in_the_loop_a_constant_disturbance_is_rejected_as_without_and_a_tone_at
     def amp(c: np.ndarray) -> float:
         return float(np.std(c[-1000:]))
     assert amp(c1) < 0.5 * amp(c0), (amp(c0), amp(c1))  # the observer's answer to a 16.8 Hz "disturbance" is cut
+
+
+def test_switched_off_and_on_again_the_notch_continues_from_the_current_estimate() -> None:
+    """NDO_ON 0 then 1 (a retune each, as the service does): the notch keeps filtering the estimate while the law
+    does not use it, so when it is used again it starts from the estimate as it is now, not from where it was when
+    switched off (here the disturbance has reversed meanwhile)."""
+    spec = DesignSpec.from_poles(ts_s=0.004, model_poles_rad_s=[-32.0, -32.0], closed_loop_poles_rad_s=[-16.0, -16.0],
+                                 ndo_pole_rad_s=-22.0, ndo_notch_hz=18.0, ndo_notch_bw_hz=10.0)
+    model = RateLoopModel(ts_s=0.004, tau_s=(0.016, 0.016, 0.2))
+    ctl = AttitudeController(design_controller(spec), model)
+    phi, w, ts, tau = 0.0, 0.0, 0.004, 0.016
+
+    def fly(c: AttitudeController, d: float, n: int) -> None:
+        nonlocal phi, w
+        for _ in range(n):
+            out = c.step(AttitudeMeasurement((phi, 0.0, 0.0), (w, 0.0, 0.0)))
+            w += ts * ((out.u[0] - w) / tau + d)
+            phi += ts * w
+
+    fly(ctl, 3.0, 1500)
+    off = ctl.retuned(disturbance="none")
+    fly(off, -3.0, 1500)  # reversed while the law ignores d̂ (the observer and its notch still run)
+    on = off.retuned(disturbance="ndo")
+    first = on.step(AttitudeMeasurement((phi, 0.0, 0.0), (w, 0.0, 0.0)))
+    estimate = on.observer.estimate[0]
+    assert estimate == pytest.approx(-3.0 * ts * ts, rel=0.1)
+    assert first.d_hat[0] == pytest.approx(estimate, rel=0.05)  # not the +3 it was switched off with
