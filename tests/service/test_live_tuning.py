@@ -186,6 +186,8 @@ def d_hat_after_a_push(v: Vehicle, seconds: float = 0.4, hz: float = 25.0) -> fl
     return sum(values) / len(values)
 
 
+@pytest.mark.long
+@pytest.mark.paired
 def test_a_notch_on_d_hat_is_set_live_bandwidth_first_and_one_beyond_nyquist_is_refused(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
 ) -> None:
