@@ -44,8 +44,8 @@ class Service:
             cmd = [sys.executable, "-c", _EXEC_WITH_SIGINT_IGNORED, *cmd]
         # live-tuned values of shipped presets go to $XDG_STATE_HOME: never the user's home in a test
         state = os.environ.get("OFFBOARD_TEST_STATE_HOME") or tempfile.mkdtemp(prefix="offboard-state-")
-        self.proc = subprocess.Popen(
-            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        self.proc = subprocess.Popen(  # its own process group: kill() takes its children too (identify's pool)
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
             env={**os.environ, "PYTHONUNBUFFERED": "1", "XDG_STATE_HOME": state},
         )
         self.lines: list[str] = []
@@ -87,16 +87,21 @@ class Service:
         return code, time.monotonic() - t0
 
     def wait(self, timeout: float = 30.0) -> int:
-        code = self.proc.wait(timeout=timeout)
+        try:
+            code = self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:  # a failure that says what the service printed
+            raise AssertionError(f"still running after {timeout:g} s:\n{self.output}") from None
         self._reader.join(timeout=5)
         return code
 
     def kill(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
+        """SIGKILL the service and every process of its group: a child left behind (identify's process pool)
+        would hold the output pipe open, and the reader, and this, would wait on it for ever."""
+        with contextlib.suppress(ProcessLookupError):  # the group gone: nothing left to hold the pipe
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        self.proc.wait()
         self._reader.join(timeout=5)
-        if self.proc.stdout is not None:
+        if self.proc.stdout is not None and not self._reader.is_alive():
             self.proc.stdout.close()
 
 

@@ -126,7 +126,7 @@ def test_an_observer_the_fit_cannot_see_oscillate_is_slowed_in_flight(
     try:
         ident.wait_for(r"handing back: computing the design", 90)
         set_bridge_param(v, "SIM_GYRO_LPF_HZ", 20.0)
-        assert ident.wait(200) == 0, ident.output  # three designs flown on 12-24
+        assert ident.wait(300) == 0, ident.output  # three designs flown on 12-24 (~90 s alone, two tests at once)
     finally:
         ident.kill()
     raw = tomllib.loads(out.read_text())
