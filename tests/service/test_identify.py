@@ -24,9 +24,14 @@ SIM_RATE_I = 10.0  # the bridge's default
 NO_STILL_CHECK = ("--still-check", "0")
 
 
-def set_bridge_param(v: Vehicle, name: str, value: float) -> None:
-    v.gcs.param_set_send(name, value)
-    assert v.recv("PARAM_VALUE", 3.0, lambda p: p.param_id == name and p.param_value == pytest.approx(value))
+def set_bridge_param(v: Vehicle, name: str, value: float, tries: int = 3) -> None:
+    """Set a bridge parameter as a ground station does: again if no PARAM_VALUE confirms it (on a loaded machine,
+    with identify computing beside it, one set in CI went unanswered for 3 s)."""
+    for _ in range(tries):
+        v.gcs.param_set_send(name, value)
+        if v.recv("PARAM_VALUE", 3.0, lambda p: p.param_id == name and p.param_value == pytest.approx(value)):
+            return
+    raise AssertionError(f"no PARAM_VALUE confirmed {name} = {value} after {tries} sets")
 
 
 def identify(v: Vehicle, out: Path, *extra: str, code: int = 0) -> str:
