@@ -43,7 +43,7 @@ def notch_coefficients(f0_hz: float, bandwidth_hz: float, ts_s: float) -> Biquad
 class NotchFilter:
     """Three axes of an optional notch (direct form II transposed); an axis without one passes its input."""
 
-    __slots__ = ("_coef", "_s1", "_s2")
+    __slots__ = ("_coef", "_s1", "_s2", "active")
 
     def __init__(self, notches: tuple[tuple[float, float], tuple[float, float], tuple[float, float]],
                  ts_s: float) -> None:
@@ -52,10 +52,7 @@ class NotchFilter:
                                            for f0, bw in notches]
         self._s1 = [0.0, 0.0, 0.0]
         self._s2 = [0.0, 0.0, 0.0]
-
-    @property
-    def active(self) -> bool:
-        return any(c is not None for c in self._coef)
+        self.active: bool = any(c is not None for c in self._coef)  # read every sample: fixed at construction
 
     def settle(self, value: Vec3) -> None:
         """Start at rest on ``value`` (its steady state for that input: the output then equals it, bumpless)."""

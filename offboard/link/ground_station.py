@@ -122,13 +122,9 @@ class GroundStation:
         """Set ``name`` without waiting for the autopilot's confirmation (a disturbance streamed while ATTITUDE is
         read: :meth:`attitude`'s ``each``), in the type :meth:`param` last saw for it, or read now if none (which
         skips the messages that arrive meanwhile: read or set it once before streaming). The echoes are left unread."""
-        ptype = self._ptypes.get(name)
-        if ptype is None:
-            self.m.mav.param_request_read_send(self.sysid, 1, name.encode(), -1)
-            p = self._param_value(name, 2.0)
-            if p is None:
-                raise GroundStationError(f"no PARAM_VALUE for {name}")
-            ptype = self._ptypes[name] = int(p.param_type)
+        if name not in self._ptypes:
+            self.param(name, tries=2)  # records its type
+        ptype = self._ptypes[name]
         self.m.mav.param_set_send(self.sysid, 1, name.encode(), encode_param_value(self.flavour, value, ptype), ptype)
 
     def _param_value(self, name: str, timeout_s: float) -> Any:

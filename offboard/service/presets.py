@@ -15,6 +15,8 @@ carry one to a much slower stream when a preset for that rate is shipped (offboa
 
 from __future__ import annotations
 
+import functools
+
 from offboard.control.params import load_param_set, shipped_sets
 
 __all__ = ["flavour_presets", "preset_name"]
@@ -26,10 +28,16 @@ _FLAVOUR_DEFAULT_RATE_HZ = {("rates", "ardupilot"): 250.0}  # D20; elsewhere the
 
 def flavour_presets(output: str, flavour: str) -> dict[float, str]:
     """The shipped sets for ``output`` on ``flavour``, by the rate each is stated at (Hz)."""
+    return dict(_flavour_presets(output, flavour))
+
+
+@functools.cache
+def _flavour_presets(output: str, flavour: str) -> tuple[tuple[float, str], ...]:
+    """Loaded (and so checked) once per process: start-up and a live rate change both ask."""
     base = f"{_GENERIC[output]}_{flavour}"
     names = [n for n in shipped_sets()
              if n == base or (n.startswith(base + "_") and n.endswith("hz") and n[len(base) + 1:-2].isdigit())]
-    return {round(1.0 / load_param_set(n).ts_s, 3): n for n in names}
+    return tuple((round(1.0 / load_param_set(n).ts_s, 3), n) for n in names)
 
 
 def preset_name(output: str, rate_hz: float | None, flavour: str | None = None) -> str:
