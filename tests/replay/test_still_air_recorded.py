@@ -111,7 +111,7 @@ def test_identifys_mode_finder_names_the_filters_mode_in_both_designs() -> None:
 
 @pytest.mark.parametrize(("name", "notch"), [("ap_identify_250hz_no_notch", False), ("ap_identify_250hz_notch", True)])
 def test_at_250_hz_the_mode_is_excited_without_the_notch_and_not_with_it(name: str, notch: bool) -> None:
-    """identify at 250 Hz on ArduCopter SITL (2026-12-24 22:56 and 23:00 UTC): on a base without a notch (the
+    """identify at 250 Hz on ArduCopter SITL (2026-12-24 22:56 and 22:58 UTC): on a base without a notch (the
     shipped 250 Hz preset with its notch removed and its bound at 10) it chose NDO −25.6 rad/s and its check named
     a 16.8 Hz mode (81 % and 51 % of the tilt power, 147x and 68x the no-NDO window's); on the shipped base (NDO
     −22, the notch at 18 Hz, D21) the largest peak above 4 Hz was about as large without the observer (1.4–1.5x):
