@@ -19,7 +19,7 @@ import os
 import sys
 import time
 from collections.abc import Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +29,7 @@ from offboard.campaign.config import Campaign, RunSpec
 from offboard.campaign.metrics import METRICS
 from offboard.campaign.run import TIMING_COLUMNS, compute_batch
 from offboard.errors import UsageError
+from offboard.worker_pool import parent_bound_pool
 
 __all__ = ["Summary", "columns", "read_results", "run_campaign"]
 
@@ -144,7 +145,7 @@ def _pool_rows(todo: list[RunSpec], workers: int, engine: str) -> Iterator[tuple
     left = {s.run_id: s for s in todo}
     restarts = 0
     while left:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with parent_bound_pool(workers) as pool:
             futures = {pool.submit(compute_batch, b, engine): b for b in _batches(list(left.values()), workers)}
             broken = False
             pending = set(futures)

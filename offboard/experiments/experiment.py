@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -12,6 +11,7 @@ from offboard.control.params import ParamSet
 from offboard.experiments.metrics import AXES, axis_metrics
 from offboard.experiments.runner import VARIANTS, Trace, run_variant
 from offboard.experiments.scenario import Scenario
+from offboard.worker_pool import parent_bound_pool
 
 __all__ = ["ExperimentResult", "run_experiment"]
 
@@ -97,7 +97,7 @@ def run_experiment(
     design = pset.design_at(scenario.ts_s)
     traces: dict[str, Trace] = {}
     if workers > 1 and len(variants) > 1:
-        with ProcessPoolExecutor(max_workers=min(workers, len(variants))) as pool:
+        with parent_bound_pool(min(workers, len(variants))) as pool:
             for v, tr in zip(variants, pool.map(_run_one, [(pset, scenario, v) for v in variants]), strict=True):
                 traces[v] = tr
                 if progress is not None:
