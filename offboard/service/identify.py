@@ -40,6 +40,7 @@ from typing import Any
 import tomli_w
 
 from offboard.control.autodesign import AxisLoop, Choice, choose_axis, slowed_observer, slower
+from offboard.control.design import DesignSpec
 from offboard.control.errors import DesignError
 from offboard.control.identify import LoopFit, fit_first_order, fit_second_order
 from offboard.control.model import Vec3
@@ -51,6 +52,7 @@ from offboard.service.gyro_filter import read_gyro_lowpass
 from offboard.service.modes import flight_controller
 from offboard.service.rate import RATE_TOLERANCE
 from offboard.service.supervisor import RunConfig, Supervisor
+from offboard.worker_pool import parent_bound_pool
 
 __all__ = ["IdentifyConfig", "doublets", "run_identification"]
 
@@ -162,6 +164,12 @@ def design_loops(base: ParamSet, output: str, fits: dict[int, LoopFit]) -> dict[
             "yaw": _loop(output, fits, base, 2)}
 
 
+def axis_base(base: ParamSet, name: str) -> DesignSpec:
+    """The base design an axis group's choice is checked with and inherits (its pre-controller, ρ1, notch on d̂):
+    yaw's own ``[design.yaw]`` where the base has one (D16), the base's ``[design]`` otherwise."""
+    return base.yaw_design_spec if name == "yaw" and base.yaw_design_spec is not None else base.design_spec
+
+
 def choose_designs(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: float) -> dict[str, Choice]:
     """Roll and pitch's design (for the slower of the two) and yaw's, chosen for the identified loops at the rate
     measured (:mod:`offboard.control.autodesign`); IdentificationError if either has no design with margin."""
@@ -169,7 +177,7 @@ def choose_designs(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_h
     out: dict[str, Choice] = {}
     for name, loop in design_loops(base, output, fits).items():
         try:
-            out[name] = choose_axis(loop, base.design_spec, ts, ratio_max=base.ndo_ratio_max)
+            out[name] = choose_axis(loop, axis_base(base, name), ts, ratio_max=base.ndo_ratio_max)
         except DesignError as exc:
             raise IdentificationError(f"{name.replace('_', ' and ')}: {exc}; nothing written") from None
     return out
@@ -217,14 +225,20 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
         poles = {"model_poles_rad_s": [-2.0 * c.bandwidth_rad_s] * 2,
                  "closed_loop_poles_rad_s": [-c.bandwidth_rad_s] * 2,
                  "ndo_pole_rad_s": round(-c.ndo_ratio * c.bandwidth_rad_s, 6)}
-        if base.design_spec.ndo_notch_hz:  # the base's notch on d̂ (D21): the choice was checked with it
-            spec = base.design_spec
+        spec, tilt = axis_base(base, name), base.design_spec
+        # the base's notch on d̂ (D21), pre-controller and ρ1 for this group: the choice was checked with them.
+        # [design.yaw] inherits [design]'s keys, so yaw states its own where they differ (a notch of 0 is none)
+        if spec.ndo_notch_hz or (name == "yaw" and tilt.ndo_notch_hz):
             poles |= {"ndo_notch_hz": spec.ndo_notch_hz, "ndo_notch_bw_hz": spec.ndo_notch_bw_hz}
         if name == "roll_pitch":
-            design |= poles | {"model_numerator": "unity_dc", "precontroller": base.design_spec.precontroller}
-            if base.design_spec.rho[0] != 1.0:
-                design["rho1"] = base.design_spec.rho[0]
+            design |= poles | {"model_numerator": "unity_dc", "precontroller": spec.precontroller}
+            if spec.rho[0] != 1.0:
+                design["rho1"] = spec.rho[0]
         else:
+            if spec.precontroller != tilt.precontroller:
+                poles["precontroller"] = spec.precontroller
+            if spec.rho[0] != tilt.rho[0]:
+                poles["rho1"] = spec.rho[0]
             design["yaw"] = poles
     raw["design"] = design
     raw["name"] = out.stem
@@ -357,7 +371,8 @@ async def _still_air_check(sup: Supervisor, cfg: IdentifyConfig, fits: dict[int,
                 continue
             try:
                 chosen[name] = await asyncio.get_running_loop().run_in_executor(
-                    pool, slowed_observer, chosen[name], loops[name], base.design_spec, 1.0 / rate, BACKOFF)
+                    pool, slowed_observer, chosen[name], loops[name], axis_base(base, name), 1.0 / rate,
+                    BACKOFF)
             except DesignError as exc:
                 raise IdentificationError(
                     f"{name.replace('_', ' and ')}: the observer flew worse than none in still air and {exc}: "
@@ -422,7 +437,7 @@ def run_identification(pset: ParamSet, cfg: IdentifyConfig, serve: Callable[[Sup
         # the fits and the margin checks take seconds of CPU: in another process, so this one keeps the
         # link (heartbeats, standby setpoints) alive meanwhile (1.5 s per fit, 5 s of checks on 2 cores)
         run = asyncio.get_running_loop().run_in_executor
-        pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        pool = parent_bound_pool(1, multiprocessing.get_context("spawn"))  # not left behind by a SIGKILL
         try:
             fits.update(await run(pool, fits_of, cfg.run.output, logs))
             _check_fits(cfg, fits)

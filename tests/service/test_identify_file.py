@@ -12,7 +12,7 @@ import tomli_w
 
 from offboard.control.autodesign import AxisLoop, Choice, choose_axis
 from offboard.control.identify import LoopFit
-from offboard.control.params import load_param_set
+from offboard.control.params import load_param_set, resolve_param_path
 from offboard.service.identify import design_file
 
 # ArduCopter SITL's loop as identify fitted it at 250 Hz (2026-12-24): roll tau 15 ms + 24 ms, yaw 223 ms + 130 ms
@@ -55,3 +55,20 @@ def test_the_file_states_the_rate_it_was_identified_at(base_name: str, rate_hz: 
     assert (flown.design_spec.ndo_notch_hz, flown.design_spec.ndo_notch_bw_hz) == notch
     assert flown.yaw_design_spec is not None and flown.yaw_design_spec.ndo_notch_hz == notch[0]
     assert (notch[0] > 0) == (base_name == "rates_ardupilot_250hz")
+
+
+@pytest.mark.parametrize("yaw_notch", [(6.0, 3.0), (0.0, 0.0)])
+def test_a_base_whose_yaw_has_its_own_notch_keeps_it_in_the_file(yaw_notch: tuple[float, float],
+                                                                  tmp_path: Path) -> None:
+    raw = tomllib.loads(resolve_param_path("rates_ardupilot_250hz").read_text())
+    raw["design"]["yaw"] |= {"ndo_notch_hz": yaw_notch[0], "ndo_notch_bw_hz": yaw_notch[1]}
+    src = tmp_path / "base.toml"
+    src.write_text(tomli_w.dumps(raw))
+    base = load_param_set(src)
+    assert base.yaw_design_spec is not None and base.yaw_design_spec.ndo_notch_hz == yaw_notch[0]
+    out = tmp_path / "ap.toml"
+    out.write_text(tomli_w.dumps(design_file(base, "rates", FITS, 248.0, "ardupilot", out, _choices())))
+    flown = load_param_set(out)
+    assert (flown.design_spec.ndo_notch_hz, flown.design_spec.ndo_notch_bw_hz) == (18.0, 10.0)  # roll/pitch's
+    assert flown.yaw_design_spec is not None
+    assert (flown.yaw_design_spec.ndo_notch_hz, flown.yaw_design_spec.ndo_notch_bw_hz) == yaw_notch
