@@ -147,6 +147,48 @@ def test_an_observer_the_fit_cannot_see_oscillate_is_slowed_in_flight(
     load_param_set(out)
 
 
+def _stat(pid: int) -> list[str] | None:
+    """/proc/PID/stat's fields after the name (state, ppid, ...); None for a process that has ended."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return None if fields[0] == "Z" else fields  # a zombie has ended, only not yet been reaped
+
+
+def _alive(pid: int) -> bool:
+    return _stat(pid) is not None
+
+
+def _children(pid: int) -> list[int]:
+    """The live processes whose parent is ``pid``."""
+    return [int(p.name) for p in Path("/proc").iterdir()
+            if p.name.isdigit() and (f := _stat(int(p.name))) is not None and int(f[1]) == pid]
+
+
+@pytest.mark.long
+@pytest.mark.paired
+def test_identify_killed_outright_leaves_no_worker_behind(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
+    """SIGKILL (the OOM killer, a harness's timeout) runs no clean-up: the process computing the design must end
+    on its own (offboard/worker_pool.py). Killed while it flies the still-air check, the pool in use."""
+    v = vehicle("--flavour", "px4")
+    ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure", "--out",
+                     str(tmp_path / "x.toml"), "--still-check", "20"], command="identify")
+    try:
+        ident.wait_for(r"flying the design in still air", 90)
+        workers = _children(ident.proc.pid)
+        assert workers, ident.output
+        ident.proc.send_signal(posix_signal.SIGKILL)  # identify alone, not its process group
+        ident.proc.wait(10)
+        deadline = time.monotonic() + 5.0
+        while (left := [w for w in workers if _alive(w)]) and time.monotonic() < deadline:
+            time.sleep(0.1)
+    finally:
+        ident.kill()
+    assert not left, f"{left} outlived identify"
+    assert not (tmp_path / "x.toml").exists()
+
+
 @pytest.mark.long
 @pytest.mark.paired
 def test_identify_the_attitude_loop_second_order(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
