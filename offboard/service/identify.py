@@ -57,6 +57,11 @@ from offboard.worker_pool import parent_bound_pool
 __all__ = ["IdentifyConfig", "doublets", "run_identification"]
 
 AXES = ("roll", "pitch", "yaw")
+MODEL_READING = {  # [interpretation] model of the file written: the reading of eqs. (8)-(9) its output flies
+    "rates": "rates output: f, g of the first-order rate-loop model (architecture.md), the law (24) unchanged",
+    "attitude": "attitude output: f, g of the second-order attitude-loop model, omega_n and zeta (architecture.md), "
+                "the law (24) unchanged",
+}
 DOUBLET_S = (0.3, 0.2, 0.4, 0.25, 0.35, 0.3)  # the first three are fitted, the last three check
 REST_S = 1.0
 LEAD_S = 0.5
@@ -241,6 +246,7 @@ def design_file(base: ParamSet, output: str, fits: dict[int, LoopFit], rate_hz: 
                 poles["rho1"] = spec.rho[0]
             design["yaw"] = poles
     raw["design"] = design
+    raw["interpretation"] = dict(raw.get("interpretation", {})) | {"model": MODEL_READING[output]}  # the output's
     raw["name"] = out.stem
     raw["description"] = (f"{base.name} on the {output} loop identified on a {flavour} vehicle at {rate_hz:.0f} Hz, "
                           "poles chosen for it per axis group")

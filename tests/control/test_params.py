@@ -19,6 +19,9 @@ def test_every_shipped_set_loads_and_is_a_usable_design(name: str) -> None:
         assert all(abs(z) < 1 for z in d.closed_loop_poles)
     for ts in (0.004, 0.01):
         p.design_at(ts)  # carries to MAVLink link rates
+    model = p.interpretation.get("model")
+    if model is not None:  # the reading it states is the output it flies
+        assert str(model).startswith(f"{p.inner_loop.output} output:"), model
 
 
 def test_paper_preset_is_table_one_and_section_six() -> None:

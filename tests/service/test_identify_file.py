@@ -72,3 +72,19 @@ def test_a_base_whose_yaw_has_its_own_notch_keeps_it_in_the_file(yaw_notch: tupl
     assert (flown.design_spec.ndo_notch_hz, flown.design_spec.ndo_notch_bw_hz) == (18.0, 10.0)  # roll/pitch's
     assert flown.yaw_design_spec is not None
     assert (flown.yaw_design_spec.ndo_notch_hz, flown.yaw_design_spec.ndo_notch_bw_hz) == yaw_notch
+
+
+def test_the_file_states_the_model_reading_of_the_output_identified(tmp_path: Path) -> None:
+    """A rates base identified in attitude output: the file's [interpretation] is the second-order reading."""
+    base = load_param_set("rates_ardupilot")
+    att = {0: LoopFit(2, 0.004, 0.010, 1.05, 0.999, 0.999, omega_n_rad_s=15.3, zeta=1.37, samples=2525,
+                      residual_rms=0.0004)}
+    spec = base.design_spec
+    choices = {"roll_pitch": choose_axis(AxisLoop("attitude", 0.012, omega_n_rad_s=15.3, zeta=1.37,
+                                                  residual=0.0004), spec, 0.004, ladder=(8.0,)),
+               "yaw": _choices()["yaw"]}
+    out = tmp_path / "att.toml"
+    out.write_text(tomli_w.dumps(design_file(base, "attitude", att, 250.0, "ardupilot", out, choices)))
+    flown = load_param_set(out)
+    assert flown.inner_loop.output == "attitude"
+    assert str(flown.interpretation["model"]).startswith("attitude output:")
