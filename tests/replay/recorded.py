@@ -90,6 +90,29 @@ def excitation_rows(name: str | Path, axis: int) -> list[tuple[int, float, float
     return [(t, u, measured[t]) for t, u in sorted(sent.items()) if t in measured]
 
 
+def attitude_excitation_rows(name: str | Path, axis: int) -> list[tuple[int, float, float]]:
+    """The attitude output's (time_boot_ms, angle setpoint we sent on ``axis``, the angle the autopilot reported)
+    for every ATTITUDE answered with an attitude setpoint, as `identify` logs them live (service/flight.py): yaw
+    as the offset from the heading held, which is the yaw setpoint's median."""
+    from offboard.link.frames import euler_from_quat
+
+    measured: dict[int, tuple[float, float, float]] = {}
+    sent: dict[int, tuple[float, float, float]] = {}
+    for m in frames(name):
+        kind = m.get_type()
+        if kind == "ATTITUDE" and m.get_srcComponent() == 1:
+            measured[int(m.time_boot_ms)] = (float(m.roll), float(m.pitch), float(m.yaw))
+        elif kind == "SET_ATTITUDE_TARGET" and m.get_srcComponent() == OURS and not m.type_mask & 128:
+            q = (float(m.q[0]), float(m.q[1]), float(m.q[2]), float(m.q[3]))
+            sent.setdefault(int(m.time_boot_ms), euler_from_quat(q))
+    rows = [(t, sp, measured[t]) for t, sp in sorted(sent.items()) if t in measured]
+    if axis < 2:
+        return [(t, sp[axis], y[axis]) for t, sp, y in rows]
+    heading = sorted(sp[2] for _, sp, _ in rows)[len(rows) // 2]
+    return [(t, math.remainder(sp[2] - heading, 2 * math.pi), math.remainder(y[2] - heading, 2 * math.pi))
+            for t, sp, y in rows]
+
+
 Row = tuple[int, float, float]
 
 
@@ -124,42 +147,48 @@ def modes(name: str, flavour: str) -> list[tuple[float, str, bool]]:
     return out
 
 
-def doublet_trains(name: str | Path, amplitude_deg: float = 10.0) -> dict[str, tuple[float, list[Row]]]:
+def doublet_trains(name: str | Path, amplitude_deg: float = 10.0,
+                   output: str = "rates") -> dict[str, tuple[float, list[Row]]]:
     """Per axis: (the check half's start, s, the doublet train's rows) of recording ``name``, cut as identify
     cut them live."""
     from offboard.service.identify import AXES, doublets
 
     signal, split_s, total_s = doublets(math.radians(amplitude_deg))
+    rows_of = excitation_rows if output == "rates" else attitude_excitation_rows
     out: dict[str, tuple[float, list[Row]]] = {}
     after = 0.0
     for axis, axis_name in enumerate(AXES):
-        start, seg = doublet_train(excitation_rows(name, axis), after, signal, total_s)
+        start, seg = doublet_train(rows_of(name, axis), after, signal, total_s)
         out[axis_name] = (start / 1000.0 + split_s, seg)
         after = start + 1000 * total_s
     return out
 
 
-def refit_identification(name: str, amplitude_deg: float = 10.0,
-                         max_delay_s: float = 0.1) -> dict[str, tuple[Any, dict[str, Any]]]:
+def refit_identification(name: str, amplitude_deg: float = 10.0, max_delay_s: float = 0.1,
+                         output: str = "rates") -> dict[str, tuple[Any, dict[str, Any]]]:
     """Per axis: (the fit of the doublets cut from recording ``name``, the fit ``name``.live.toml says identify
     made of them in flight). ``max_delay_s``: the delay bound of the fit (0.1 s, as identify had it live)."""
     import tomllib
 
-    from offboard.control.identify import fit_first_order
+    from offboard.control.identify import fit_first_order, fit_second_order
 
     live = tomllib.loads((DATA / f"{name}.live.toml").read_text())["identification"]
+    fit_of = fit_first_order if output == "rates" else fit_second_order
     out: dict[str, tuple[Any, dict[str, Any]]] = {}
-    for axis_name, (split, seg) in doublet_trains(name, amplitude_deg).items():
-        fit = fit_first_order([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
-                              split_s=split, max_delay_s=max_delay_s)
+    for axis_name, (split, seg) in doublet_trains(name, amplitude_deg, output).items():
+        fit = fit_of([t / 1000.0 for t, _, _ in seg], [u for _, u, _ in seg], [y for _, _, y in seg],
+                     split_s=split, max_delay_s=max_delay_s)
         out[axis_name] = (fit, live[axis_name])
     return out
 
 
 def same_fit(fit: Any, live: dict[str, Any]) -> bool:
-    """The refit is the live one: sample count and delay exact, τ and gain to 0.1 %, check VAF to 0.001."""
+    """The refit is the live one: sample count and delay exact, τ (or ω_n and ζ) and gain to 0.1 %, check VAF to
+    0.001."""
+    model = ((fit.tau_s, live.get("tau_s", math.nan)),) if fit.order == 1 else (
+        (fit.omega_n_rad_s, live.get("omega_n_rad_s", math.nan)), (fit.zeta, live.get("zeta", math.nan)))
     return bool(
         fit.samples == live["samples"] and abs(fit.delay_s - live["delay_s"]) < 1e-9
-        and abs(fit.tau_s / live["tau_s"] - 1) < 1e-3 and abs(fit.gain / live["gain"] - 1) < 1e-3
+        and all(abs(got / want - 1) < 1e-3 for got, want in model) and abs(fit.gain / live["gain"] - 1) < 1e-3
         and abs(fit.vaf_check - live["vaf_check"]) < 1e-3
     )

@@ -11,6 +11,7 @@ import math
 
 import pytest
 
+from offboard.control.identify import MAX_DELAY_S
 from offboard.service.timing import SampleClock
 from tests.replay.recorded import DATA, OURS, attitude_stream, frames, modes, refit_identification, same_fit
 
@@ -35,6 +36,21 @@ def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
         assert same_fit(fit, want), (name, fit, want)
     # ArduCopter SITL's loops: roll and pitch ~14 ms + 26 ms, yaw ~20 times slower
     assert fits["yaw"][1]["tau_s"] > 10 * max(fits["roll"][1]["tau_s"], fits["pitch"][1]["tau_s"])
+
+def test_identify_in_attitude_output_at_250_hz_gives_what_it_gave_live() -> None:
+    """Attitude output at 250 Hz (2026-12-25): the angle setpoints decoded from the quaternions we sent, yaw as the
+    offset from the heading held, are the trains identify fitted live; ArduCopter's attitude loop answers roll
+    and pitch at ω_n ~15 rad/s, overdamped, within 10-12 ms, yaw three times slower after 114 ms."""
+    fits = refit_identification("ap_identify_attitude_250hz", amplitude_deg=3.0, max_delay_s=MAX_DELAY_S,
+                                output="attitude")
+    for name, (fit, want) in fits.items():
+        assert fit.order == 2 and same_fit(fit, want), (name, fit, want)
+        assert fit.samples == pytest.approx(250 * 10.1, rel=0.01)  # the 10.1 s train at 250 Hz
+    roll, pitch, yaw = (fits[a][0] for a in ("roll", "pitch", "yaw"))
+    for f in (roll, pitch):
+        assert 12.0 < f.omega_n_rad_s < 19.0 and f.zeta > 1.0 and f.delay_s <= 0.016
+    assert yaw.omega_n_rad_s < roll.omega_n_rad_s / 2.5 and yaw.delay_s > 5 * roll.delay_s
+
 
 def test_a_lost_link_keeps_the_last_setpoint_for_guid_timeout_then_levels_in_guided_nogps() -> None:
     """A relay dropped every datagram of the service: ArduCopter kept flying its last body-rate target for
