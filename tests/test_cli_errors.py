@@ -97,6 +97,8 @@ def test_a_refused_parameter_is_its_own_exit_code() -> None:
     assert_clean_error(out, 5, "SIM_U_MAX")
 
 
+@pytest.mark.long
+@pytest.mark.offline
 def test_bad_signing_keys_and_allowlists_are_one_line_each(tmp_path: Path) -> None:
     empty = tmp_path / "empty.key"
     empty.write_text("\n")

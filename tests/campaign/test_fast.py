@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -37,6 +38,8 @@ run = st.fixed_dictionaries({
 })
 
 
+@pytest.mark.long
+@pytest.mark.offline
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(params=st.sampled_from(["flyable", "paper"]), ts=st.sampled_from([0.002, 0.005, 0.01]),
        runs=st.lists(run, min_size=1, max_size=5), seed=st.integers(1, 10_000))

@@ -80,6 +80,8 @@ def test_a_slowed_observer_keeps_the_loop_and_is_checked_like_a_rung() -> None:
     assert NDO_RATIO_RANGE[0] == 0.02
 
 
+@pytest.mark.long
+@pytest.mark.offline
 def test_the_base_sets_cap_bounds_the_ratio_and_the_file_says_so() -> None:
     """ArduCopter SITL's roll loop at 250 Hz (tau 15 ms + 24 ms): the noise rule gives NDO above x1 on the
     -16 rad/s rung (x1.7 with the residual flown); on the base rates_ardupilot_250hz ([identify] ndo_ratio_max

@@ -75,6 +75,8 @@ def test_the_uniform_case_is_the_single_design_bit_for_bit(seq: list[tuple[float
     assert one == three
 
 
+@pytest.mark.long
+@pytest.mark.offline
 def test_yaw_on_its_own_slower_design_has_more_delay_margin_and_roll_pitch_keep_theirs() -> None:
     """On PX4's slow yaw loop with its 100 ms delay predicted, yaw's own slower design tolerates more delay than
     the shared one, with the NDO and without; roll's and pitch's margins do not depend on yaw's choice."""

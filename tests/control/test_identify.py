@@ -42,6 +42,8 @@ def simulate(sys: signal.lti, delay_s: float, duration_s: float, rng: np.random.
     return ts_a, u_samples, y[idx] + rng.normal(0.0, noise, len(idx))
 
 
+@pytest.mark.long
+@pytest.mark.offline  # 15 fits: ~25 s; the replays and the bridge's identify keep the fit in the quick group
 @settings(max_examples=15, deadline=None)
 @given(
     tau=st.floats(0.015, 0.15),

@@ -120,6 +120,8 @@ def test_a_diverging_run_stops_and_says_so() -> None:
     assert code == 3
 
 
+@pytest.mark.long
+@pytest.mark.offline
 def test_flyable_capacity_is_reported_and_sane() -> None:
     code, report, err = simulate(
         "--params", "flyable", "--no-plots", "--variants", "ndo", "--capacity", "--duration", "12"

@@ -37,6 +37,8 @@ def test_identify_on_the_recorded_doublets_gives_what_it_gave_live() -> None:
     # ArduCopter SITL's loops: roll and pitch ~14 ms + 26 ms, yaw ~20 times slower
     assert fits["yaw"][1]["tau_s"] > 10 * max(fits["roll"][1]["tau_s"], fits["pitch"][1]["tau_s"])
 
+@pytest.mark.long
+@pytest.mark.offline  # three second-order fits over 0.25 s of delay at 250 Hz: ~30 s
 def test_identify_in_attitude_output_at_250_hz_gives_what_it_gave_live() -> None:
     """Attitude output at 250 Hz (2026-12-25): the angle setpoints decoded from the quaternions we sent, yaw as the
     offset from the heading held, are the trains identify fitted live; ArduCopter's attitude loop answers roll

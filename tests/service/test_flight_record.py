@@ -12,11 +12,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from pymavlink import mavutil
 
 from tests.service.conftest import Service, UdpRelay, Vehicle
 
 
+@pytest.mark.long
+@pytest.mark.paired
 def test_the_tlog_holds_every_frame_and_pymavlink_tools_read_it(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], relay: Callable[..., UdpRelay],
     tmp_path: Path,

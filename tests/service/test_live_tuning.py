@@ -232,6 +232,8 @@ def test_an_ndo_gain_set_mid_flight_changes_how_fast_the_estimate_converges(
     assert s.proc.poll() is None
 
 
+@pytest.mark.long
+@pytest.mark.paired
 def test_tuned_values_persist_and_are_resumed_only_when_asked(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
 ) -> None:

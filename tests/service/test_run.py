@@ -96,6 +96,8 @@ def test_px4_unsafe_failsafe_configuration_is_refused_naming_the_parameters(
     assert v.mode() == "POSCTL"  # nothing was touched
 
 
+@pytest.mark.long
+@pytest.mark.paired
 def test_ardupilot_take_off_asked_of_a_vehicle_already_flying_is_skipped(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service]
 ) -> None:

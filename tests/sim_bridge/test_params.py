@@ -96,6 +96,8 @@ def test_px4_integer_set_is_decoded_bytewise(start_bridge: Callable[..., Bridge]
     assert struct.unpack("<i", struct.pack("<f", pv.param_value))[0] == 4
 
 
+@pytest.mark.long
+@pytest.mark.paired
 def test_mavproxy_lists_and_sets(start_bridge: Callable[..., Bridge], tmp_path: Path) -> None:
     b = start_bridge("--flavour", "px4")
     out = run_mavproxy(
