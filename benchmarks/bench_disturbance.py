@@ -22,7 +22,8 @@ torque):
   the thrust it needs). The values sent are written beside the ``.tlog`` (``gust-LAW.disturbance.csv``).
 
 Each run: `offboard run --engage` (with ``--arm --takeoff 5`` the first time), 8 s to settle, the disturbance
-set by a ground station on the SITL's GCS link, ``--hold-s`` of ATTITUDE as that ground station sees it, the
+sent by a ground station on the SITL's GCS link at the first sample of ``--hold-s`` of ATTITUDE as that ground
+station sees it (so the onset is in the hold; the values read back after it, a lost set is an error), the
 disturbance cleared, SIGINT (hand-back to the hold mode), 4 s for the autopilot to recover. Metrics per axis
 over the hold: RMS and peak of the attitude error (roll, pitch against level; yaw against the heading held at
 engage) and the tilt (√(φ² + θ²)).
@@ -182,18 +183,22 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
         g.drain()
         heading_rows = g.attitude(0.5)
         heading = float(np.unwrap(heading_rows[:, 3]).mean()) if len(heading_rows) else 0.0
-        for k, v in dist.params.items():
-            g.param(k, v)
+        for k in dist.params:  # each one's type, read now: the sets below do not wait for the autopilot
+            g.param(k)
         g.drain()
         wall0 = time.monotonic()
         sent: list[tuple[float, dict[str, float]]] = []
-        att = g.attitude(args.hold_s, each=None if dist.schedule is None else streamer(g, dist.schedule, sent))
+        att = g.attitude(args.hold_s, each=onset(g, dist, sent))
         wall = time.monotonic() - wall0
         if sent:
             write_sent(sent, out / f"{tag}.disturbance.csv")
+        took = {k: g.param(k) for k in dist.params} if dist.schedule is None else {}
         for k, v in dist.clear.items():
             g.param(k, v)
+        missed = [k for k, v in took.items() if abs(v - dist.params[k]) > 1e-6 * max(1.0, abs(dist.params[k]))]
         row |= metrics(att, heading) if len(att) else {"error": "no ATTITUDE"}
+        if missed:
+            row["error"] = f"the autopilot did not take {', '.join(missed)}"  # a lost set: not this disturbance
         row["samples"] = len(att)
         row["sitl_speed"] = round(float(att[-1, 0] - att[0, 0]) / wall, 3) if len(att) > 1 and wall > 0 else None
         row["tripped"] = s.tripped
@@ -201,6 +206,26 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
         s.stop()
         time.sleep(4.0)
     return row
+
+
+def onset(g: GroundStation, dist: Disturbance,
+          sent: list[tuple[float, dict[str, float]]]) -> Callable[[float], None]:
+    """``each`` for :meth:`GroundStation.attitude`: the disturbance's values sent at the hold's first ATTITUDE, in
+    order and without waiting for the autopilot's echo, so the hold has the onset whole; then its schedule. (Until
+    2026-12-25 they were set, each confirmed, before the hold, and what arrived meanwhile was dropped: the first
+    tens to hundreds of ms of a step were not in the figures, and how many varied run to run.)"""
+    stream = None if dist.schedule is None else streamer(g, dist.schedule, sent)
+    started: list[float] = []
+
+    def each(t_boot: float) -> None:
+        if not started:
+            started.append(t_boot)
+            for k, v in dist.params.items():
+                g.send_param(k, v)
+        if stream is not None:
+            stream(t_boot)
+
+    return each
 
 
 def streamer(g: GroundStation, schedule: Callable[[float], dict[str, float]],
