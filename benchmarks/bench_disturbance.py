@@ -213,7 +213,7 @@ def onset(g: GroundStation, dist: Disturbance,
     """``each`` for :meth:`GroundStation.attitude`: the disturbance's values sent at the hold's first ATTITUDE, in
     order and without waiting for the autopilot's echo, so the hold has the onset whole; then its schedule. (Until
     2026-12-25 they were set, each confirmed, before the hold, and what arrived meanwhile was dropped: the first
-    tens to hundreds of ms of a step were not in the figures, and how many varied run to run.)"""
+    0.12–0.21 s of ArduCopter's twist were not in its figures, by an amount that varied run to run.)"""
     stream = None if dist.schedule is None else streamer(g, dist.schedule, sent)
     started: list[float] = []
 
