@@ -173,7 +173,7 @@ def test_identify_killed_outright_leaves_no_worker_behind(vehicle: Callable[...,
     on its own (offboard/worker_pool.py). Killed while it flies the still-air check, the pool in use."""
     v = vehicle("--flavour", "px4")
     ident = Service(["--connect", v.url, "--engage", "--arm", "--takeoff", "2", "--configure", "--out",
-                     str(tmp_path / "x.toml"), "--still-check", "20"], command="identify")
+                     str(tmp_path / "x.toml"), "--axes", "roll", "--still-check", "20"], command="identify")
     try:
         ident.wait_for(r"flying the design in still air", 90)
         workers = _children(ident.proc.pid)
