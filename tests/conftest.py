@@ -39,6 +39,25 @@ def free_port(kind: int = socket.SOCK_DGRAM) -> int:
         return int(s.getsockname()[1])
 
 
+def _proc_stat(pid: int) -> list[str] | None:
+    """/proc/PID/stat's fields after the name (state, ppid, ...); None for a process that has ended (Linux)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return None if fields[0] == "Z" else fields  # a zombie has ended, only not yet been reaped
+
+
+def process_alive(pid: int) -> bool:
+    return _proc_stat(pid) is not None
+
+
+def children_of(pid: int) -> list[int]:
+    """The live processes whose parent is ``pid``."""
+    return [int(p.name) for p in Path("/proc").iterdir()
+            if p.name.isdigit() and (f := _proc_stat(int(p.name))) is not None and int(f[1]) == pid]
+
+
 class Bridge:
     def __init__(self, proc: subprocess.Popen[str], ports: list[int], log: Path, log_file: Any) -> None:
         self.proc = proc

@@ -11,6 +11,7 @@ import time
 import pytest
 
 from offboard.worker_pool import WATCH_S
+from tests.conftest import process_alive
 
 # The parent: a pool of one spawned worker, busy for a minute (as identify's is with its margin checks),
 # prints the worker's pid and waits to be killed.
@@ -26,25 +27,17 @@ time.sleep(60)
 """
 
 
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(")", 1)[1].split()[0] != "Z"  # a zombie has ended, only not yet reaped
-    except FileNotFoundError:
-        return False
-
-
 def _worker_after_parent_killed(kind: str, wait_s: float) -> tuple[int, bool]:
     with subprocess.Popen([sys.executable, "-c", PARENT, kind], stdout=subprocess.PIPE, text=True) as parent:
         assert parent.stdout is not None
         worker = int(parent.stdout.readline())
-        assert _alive(worker)
+        assert process_alive(worker)
         parent.send_signal(signal.SIGKILL)
         parent.wait(10)
         end = time.monotonic() + wait_s
-        while _alive(worker) and time.monotonic() < end:
+        while process_alive(worker) and time.monotonic() < end:
             time.sleep(0.05)
-        return worker, _alive(worker)
+        return worker, process_alive(worker)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")

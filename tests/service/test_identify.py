@@ -16,6 +16,7 @@ import tomli_w
 from scipy import signal
 
 from offboard.control.params import load_param_set, resolve_param_path
+from tests.conftest import children_of, process_alive
 from tests.service.conftest import Service, Vehicle
 
 SIM_RATE_I = 10.0  # the bridge's default
@@ -147,25 +148,6 @@ def test_an_observer_the_fit_cannot_see_oscillate_is_slowed_in_flight(
     load_param_set(out)
 
 
-def _stat(pid: int) -> list[str] | None:
-    """/proc/PID/stat's fields after the name (state, ppid, ...); None for a process that has ended."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        return None
-    return None if fields[0] == "Z" else fields  # a zombie has ended, only not yet been reaped
-
-
-def _alive(pid: int) -> bool:
-    return _stat(pid) is not None
-
-
-def _children(pid: int) -> list[int]:
-    """The live processes whose parent is ``pid``."""
-    return [int(p.name) for p in Path("/proc").iterdir()
-            if p.name.isdigit() and (f := _stat(int(p.name))) is not None and int(f[1]) == pid]
-
-
 @pytest.mark.long
 @pytest.mark.paired
 def test_identify_killed_outright_leaves_no_worker_behind(vehicle: Callable[..., Vehicle], tmp_path: Path) -> None:
@@ -176,12 +158,12 @@ def test_identify_killed_outright_leaves_no_worker_behind(vehicle: Callable[...,
                      str(tmp_path / "x.toml"), "--axes", "roll", "--still-check", "20"], command="identify")
     try:
         ident.wait_for(r"flying the design in still air", 90)
-        workers = _children(ident.proc.pid)
+        workers = children_of(ident.proc.pid)
         assert workers, ident.output
         ident.proc.send_signal(posix_signal.SIGKILL)  # identify alone, not its process group
         ident.proc.wait(10)
         deadline = time.monotonic() + 5.0
-        while (left := [w for w in workers if _alive(w)]) and time.monotonic() < deadline:
+        while (left := [w for w in workers if process_alive(w)]) and time.monotonic() < deadline:
             time.sleep(0.1)
     finally:
         ident.kill()
