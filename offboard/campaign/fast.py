@@ -35,8 +35,9 @@ TWO_PI = 2.0 * math.pi
 
 
 def supported(pset: ParamSet, sc: Scenario) -> bool:
-    """Whether the vectorized loop can fly it: one design on all three axes, no attitude filter, a profile it knows."""
-    return (pset.yaw_design_spec is None and pset.attitude_filter_s == 0.0
+    """Whether the vectorized loop can fly it: one design on all three axes, no attitude filter, D1's NDO residual,
+    a profile it knows."""
+    return (pset.yaw_design_spec is None and pset.attitude_filter_s == 0.0 and pset.ndo_residual == "angle"
             and sc.disturbance in ("paper", "zero", "constant"))
 
 

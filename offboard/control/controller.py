@@ -6,7 +6,8 @@ logging. Pure: no I/O, no clock; the same object runs offline and in flight.
 
 Causal state (docs/paper-decisions.md, D1): the model state x2(k) = Ξ(k+1) is predicted from
 the measurement by eq. (12) read forward, x2 = Ξ(k) + T·Ξ̇(k); the NDO uses the outcome of
-u(k−1) at sample k (see :mod:`offboard.control.ndo`).
+u(k−1) at sample k (see :mod:`offboard.control.ndo`); ``ndo_residual`` says whether it observes x2(k) so
+(``"angle"``) or as x2(k−1) + T·Ξ̇(k), the rate equation alone (``"rate"``, D22).
 """
 
 from __future__ import annotations
@@ -26,18 +27,22 @@ from offboard.control.precontroller import PreController
 
 __all__ = [
     "LAWS",
+    "NDO_RESIDUALS",
     "AttitudeController",
     "AttitudeMeasurement",
     "ControlOutput",
     "Delays",
     "DisturbanceSource",
     "Law",
+    "NdoResidual",
     "delays_of",
 ]
 
 DisturbanceSource = Literal["ndo", "none", "known"]
 Law = Literal["paper", "p", "autopilot"]
 LAWS: tuple[Law, ...] = ("paper", "p", "autopilot")
+NdoResidual = Literal["angle", "rate"]
+NDO_RESIDUALS: tuple[NdoResidual, ...] = ("angle", "rate")
 Delays = tuple[int, int, int]
 _INF3: Vec3 = (math.inf, math.inf, math.inf)
 _TWO_PI = 2.0 * math.pi
@@ -91,6 +96,7 @@ class AttitudeController:
         "_match_u",
         "_model",
         "_ndo",
+        "_ndo_residual",
         "_nmax",
         "_notch",
         "_p_gain",
@@ -114,6 +120,7 @@ class AttitudeController:
         law: Law = "paper",
         p_gain: Vec3 = (0.0, 0.0, 0.0),
         attitude_bias: bool = True,
+        ndo_residual: NdoResidual = "angle",
     ) -> None:
         """``law``: ``"paper"`` flies the NDO + I/O-linearizing law; the baselines it is compared with
         (:mod:`offboard.control.baseline`) fly through the same service: ``"p"``, u = K_p ⊙ (r − Ξ) (a
@@ -123,7 +130,10 @@ class AttitudeController:
         n samples late (link + autopilot); the law then acts on the state predicted n samples ahead (a
         predictor, see :meth:`step`). ``attitude_filter_s`` > 0: the measured angles pass a complementary filter
         with that time constant before the law and the NDO see them (:mod:`offboard.control.attitude_filter`, D14);
-        ``attitude_bias``: that filter also learns the reported rates' bias (False: it does not)."""
+        ``attitude_bias``: that filter also learns the reported rates' bias (False: it does not).
+        ``ndo_residual``: what the NDO compares with its prediction, the new angle and rate (``"angle"``, D1 as
+        the paper reproduction flies it) or the new rate alone (``"rate"``, D22: an estimator's angle
+        corrections are not read as torque)."""
         designs = AxisDesigns.of(design)
         if abs(designs.ts_s - model.ts_s) > 1e-12 * designs.ts_s:
             raise DesignError(
@@ -134,11 +144,14 @@ class AttitudeController:
             raise ParameterError(f"saturation limits must be > 0 (inf for none), got {u_limit!r}")
         if disturbance not in ("ndo", "none", "known"):
             raise ParameterError(f"disturbance source must be ndo, none or known, got {disturbance!r}")
+        if ndo_residual not in NDO_RESIDUALS:
+            raise ParameterError(f"ndo_residual must be one of {', '.join(NDO_RESIDUALS)}, got {ndo_residual!r}")
         if law not in LAWS:
             raise ParameterError(f"law must be one of {', '.join(LAWS)}, got {law!r}")
         if law == "p" and not all(math.isfinite(k) and k > 0.0 for k in p_gain):
             raise ParameterError(f"the P law needs a finite gain > 0 per axis, got {p_gain!r}")
         self._law: Law = law
+        self._ndo_residual: NdoResidual = ndo_residual
         self._p_gain: Vec3 = p_gain
         delays = delays_of(delay_samples)
         self._delay = delays
@@ -165,7 +178,8 @@ class AttitudeController:
         self._filter = AttitudeFilter(attitude_filter_s, ts, learn_bias=attitude_bias)
         self._last_u: Vec3 | None = None  # the last command applied (for a bumpless retune)
         self._match_u: Vec3 | None = None  # set by retuned(): the next step continues from this command
-        self._limits = (u_limit, d_hat_bound_rad_s2, disturbance, delays, attitude_filter_s, attitude_bias)
+        self._limits = (u_limit, d_hat_bound_rad_s2, disturbance, delays, attitude_filter_s, attitude_bias,
+                        ndo_residual)
 
     @property
     def law(self) -> Law:
@@ -199,6 +213,10 @@ class AttitudeController:
     @property
     def disturbance(self) -> DisturbanceSource:
         return self._source
+
+    @property
+    def ndo_residual(self) -> NdoResidual:
+        return self._ndo_residual
 
     @property
     def attitude_filter(self) -> AttitudeFilter:
@@ -253,6 +271,7 @@ class AttitudeController:
         delay_samples: int | tuple[object, ...] | None = None,
         attitude_filter_s: float | None = None,
         attitude_bias: bool | None = None,
+        ndo_residual: NdoResidual | None = None,
     ) -> AttitudeController:
         """A controller with some of this one's design changed, taking over its state bumplessly.
 
@@ -267,7 +286,7 @@ class AttitudeController:
         """
         design = design or self._design
         model = model or self._model
-        old_lim, old_bound, old_src, old_delay, old_filter, old_bias = self._limits
+        old_lim, old_bound, old_src, old_delay, old_filter, old_bias, old_residual = self._limits
         new = AttitudeController(
             design,
             model,
@@ -279,6 +298,7 @@ class AttitudeController:
             law=self._law,
             p_gain=self._p_gain,
             attitude_bias=old_bias if attitude_bias is None else attitude_bias,
+            ndo_residual=old_residual if ndo_residual is None else ndo_residual,
         )
         if abs(new._ts - self._ts) > 1e-12 * self._ts:
             raise DesignError("the sampling time cannot change by a retune; build a new controller")
@@ -320,7 +340,9 @@ class AttitudeController:
                              + reference_rad[2]):
             return self._invalid(error)
 
-        d_ndo = self._ndo.update(x2)
+        x2_meas = x2
+        t_rate = (ts * rate[0], ts * rate[1], ts * rate[2]) if self._ndo_residual == "rate" else None
+        d_ndo = self._ndo.update(x2, t_rate)
         if self._notch.active:  # run whatever the source: switched back on (NDO_ON), its state is current
             d_ndo = self._notch.update(d_ndo)
         if self._source == "ndo":
@@ -406,11 +428,11 @@ class AttitudeController:
             acting = tuple(u_applied[a] if n[a] == 0 else hist[nmax - n[a]][a] for a in range(3))
             hist.append(u_applied)
             hist.popleft()
-            self._ndo.record(f_meas, g, (acting[0], acting[1], acting[2]))  # what acts on the vehicle now
+            self._ndo.record(f_meas, g, (acting[0], acting[1], acting[2]), x2_meas)  # what acts on the vehicle now
             measured_error = (reference_rad[0] - ang_wrapped[0], reference_rad[1] - ang_wrapped[1],
                               reference_rad[2] - ang_wrapped[2])
         else:
-            self._ndo.record(f, g, u_applied)
+            self._ndo.record(f, g, u_applied, x2_meas)
             measured_error = error
         self._pre.advance(error, (hold[0], hold[1], hold[2]))
         return ControlOutput(

@@ -7,7 +7,9 @@ A parameter file has these tables (see params/paper.toml for a commented example
                    value (Sec. VI: 0.8) —, ``ts_s``, the sampling time to run at, and
                    ``bumpless_start`` (preload the integrator from the first measurement) and
                    ``attitude_filter_s``, the complementary filter on the measured attitude (0 = off; D14),
-                   ``rate_bias``, whether that filter learns the reported rates' bias (default true).
+                   ``rate_bias``, whether that filter learns the reported rates' bias (default true), and
+                   ``ndo_residual``, what the NDO compares with its prediction: ``"angle"`` (default: the new
+                   angle and rate, D1) or ``"rate"`` (the new rate alone, D22; the real-autopilot presets).
 * ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles, for every axis;
                    ``[design.yaw]`` overrides any of its keys for yaw alone (D16).
 * ``[limits]``     ``saturation`` per channel (N, N, N·m; 0 = none) and ``d_hat_bound_rad_s2``.
@@ -31,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 from offboard.control.autodesign import NDO_RATIO_RANGE
+from offboard.control.controller import NDO_RESIDUALS, NdoResidual
 from offboard.control.design import AxisDesigns, DesignSpec, design_controller, rediscretize
 from offboard.control.errors import ControlError, ParameterError
 from offboard.control.model import Vec3
@@ -205,6 +208,7 @@ class ParamSet:
     inner_loop: InnerLoopConfig = field(default_factory=InnerLoopConfig)
     attitude_filter_s: float = 0.0  # complementary filter on the measured attitude, s (0 = off; D14)
     rate_bias: bool = True  # that filter learns the reported rates' bias ([controller] rate_bias; D14)
+    ndo_residual: NdoResidual = "angle"  # what the NDO compares: new angle and rate (D1) or rate alone (D22)
     scenario: Mapping[str, Any] = field(default_factory=dict)
     interpretation: Mapping[str, Any] = field(default_factory=dict)
     yaw_design_spec: DesignSpec | None = None  # ``[design.yaw]``: yaw's own design (D16)
@@ -341,6 +345,10 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
     for key, flag in (("bumpless_start", bumpless), ("rate_bias", rate_bias)):
         if not isinstance(flag, bool):
             raise ParameterError(f"controller.{key} must be true or false, got {flag!r}")
+    residual = ctl.pop("ndo_residual", "angle")
+    if residual not in NDO_RESIDUALS:
+        raise ParameterError(f"controller.ndo_residual must be one of {', '.join(NDO_RESIDUALS)} (D22), "
+                             f"got {residual!r}")
     if ctl:
         raise ParameterError(f"controller: unknown key(s) {', '.join(sorted(ctl))}")
     if isinstance(ts, bool) or not isinstance(ts, int | float) or not (math.isfinite(ts) and ts > 0):
@@ -372,6 +380,7 @@ def parse_param_set(raw: Mapping[str, Any], path: Path | None = None) -> ParamSe
         inner_loop=InnerLoopConfig.from_mapping(raw.get("inner_loop", {})),
         attitude_filter_s=float(att_filter),
         rate_bias=rate_bias,
+        ndo_residual=residual,
         scenario=dict(raw.get("scenario", {})),
         interpretation=dict(raw.get("interpretation", {})),
         yaw_design_spec=yaw_spec,

@@ -250,6 +250,7 @@ async def _fly_variant(
         disturbance=VARIANTS[variant],
         attitude_filter_s=pset.attitude_filter_s,
         attitude_bias=pset.rate_bias,
+        ndo_residual=pset.ndo_residual,
     )
     profile = scenario.profile()
     conv_true = to_angular_acceleration(scenario.disturbance_unit, pset.vehicle)

@@ -133,6 +133,7 @@ def run_variant(
         disturbance=source,
         attitude_filter_s=pset.attitude_filter_s,
         attitude_bias=pset.rate_bias,
+        ndo_residual=pset.ndo_residual,
     )
     plant = QuadrotorPlant(
         pset.vehicle,

@@ -109,6 +109,7 @@ def flight_controller(
             delay_samples=pset.inner_loop.delay_samples(ts_s) if output != "actuator" else 0,
             attitude_filter_s=pset.attitude_filter_s,
             attitude_bias=pset.rate_bias,
+            ndo_residual=pset.ndo_residual,
             law=law,
             p_gain=p_gain,
             disturbance="ndo" if ndo else "none",

@@ -297,6 +297,7 @@ class Tuner:
                 "delay_samples": inner.delay_samples(ts) if output != "actuator" else 0,
                 "attitude_filter_s": v["ATT_FILT_S"],
                 "attitude_bias": bool(v["ATT_BIAS_ON"]),
+                "ndo_residual": self.pset.ndo_residual,  # from the file (D22), not tuned live
                 "law": self.law,
                 "p_gain": self.p_gain,
             }

@@ -65,6 +65,8 @@ ndo_gain = 0.35
         (GOOD_DESIGN + "[controller]\nattitude_filter_s = -0.5\n", ParameterError, "attitude_filter_s"),
         (GOOD_DESIGN + "[controller]\nattitude_filter_s = true\n", ParameterError, "attitude_filter_s"),
         (GOOD_DESIGN + "[controller]\nrate_bias = 0\n", ParameterError, "rate_bias must be true or false"),
+        (GOOD_DESIGN + "[controller]\nndo_residual = \"gyro\"\n", ParameterError,
+         "ndo_residual must be one of angle, rate \\(D22\\), got 'gyro'"),
     ],
 )
 def test_bad_files_are_refused_clearly(tmp_path: Path, text: str, exc: type[Exception], match: str) -> None:
