@@ -4,7 +4,7 @@ disturbances the SITL injects. Needs a running SITL (PX4 SIH or ArduCopter; see 
 prints a table, writes it as JSON and a PNG. Not a test.
 
     python3 benchmarks/bench_disturbance.py --autopilot px4 [--connect udpin:127.0.0.1:14540]
-        [--gcs udpin:127.0.0.1:14550] [--params FILE] [--hold-s 20] [--out bench-out/disturbance-px4]
+        [--gcs udpin:127.0.0.1:14550] [--params FILE] [--hold-s 20] [--repeat N] [--out bench-out/disturbance-px4]
 
 Disturbances (found in each SITL's source; shared/design/notes.md §2 and docs/disturbance.md say why each is a
 torque):
@@ -27,6 +27,12 @@ station sees it (so the onset is in the hold; the values read back after it, a l
 disturbance cleared, SIGINT (hand-back to the hold mode), 4 s for the autopilot to recover. Metrics per axis
 over the hold: RMS and peak of the attitude error (roll, pitch against level; yaw against the heading held at
 engage) and the tilt (√(φ² + θ²)).
+
+``--repeat N`` flies every condition N rounds, the laws in a rotated order each round (so none is always flown
+first after the last one's hand-back), and adds a summary: per condition and law the median, lowest and highest
+tilt and yaw RMS over the rounds, and each law's tilt against ours *within a round* (the median and range of
+those ratios). Run-to-run spread is the point: PX4 SIH's still-air tilt of one design differs by 10–40 % between
+20–60 s holds (2026-12-25), as much as the NDO's still-air cost itself, so one flight of each says little there.
 """
 
 from __future__ import annotations
@@ -165,6 +171,7 @@ def metrics(att: np.ndarray, heading: float) -> dict[str, float]:
 def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance, first: bool,
         out: Path) -> dict[str, Any]:
     tag = f"{dist.name}-{law}"
+    out.mkdir(parents=True, exist_ok=True)
     cmd = ["--connect", args.connect, "--engage", "--configure", "--tlog", str(out / f"{tag}.tlog"),
            "--status-interval", "2", *LAWS[law]]
     if first:
@@ -255,6 +262,51 @@ def write_sent(sent: list[tuple[float, dict[str, float]]], path: Path) -> None:
     path.write_text("\n".join(lines) + "\n")
 
 
+def rounds_order(laws: list[str], round_no: int) -> list[str]:
+    """The laws in round ``round_no`` (0-based): rotated by one each round."""
+    k = round_no % len(laws) if laws else 0
+    return laws[k:] + laws[:k]
+
+
+def _spread(values: list[float]) -> dict[str, float]:
+    return {"median": float(np.median(values)), "min": float(min(values)), "max": float(max(values)),
+            "n": len(values)}
+
+
+def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per condition and law over the rounds (``repeat``): tilt and yaw RMS as median/min/max, and the law's tilt
+    RMS over ours in the same round (``vs_ours``; rounds where either errored are left out)."""
+    good = [r for r in rows if "error" not in r and not r.get("tripped")]
+    out = []
+    for cond in dict.fromkeys(r["condition"] for r in rows):
+        for law in dict.fromkeys(r["law"] for r in rows if r["condition"] == cond):
+            mine = [r for r in good if r["condition"] == cond and r["law"] == law]
+            if not mine:
+                continue
+            entry: dict[str, Any] = {"condition": cond, "law": law,
+                                     "tilt_rms": _spread([r["tilt_rms"] for r in mine]),
+                                     "yaw_rms": _spread([r["yaw_rms"] for r in mine])}
+            ours = {r.get("repeat", 0): r["tilt_rms"] for r in good if r["condition"] == cond and r["law"] == "ours"}
+            ratios = [r["tilt_rms"] / ours[r.get("repeat", 0)] for r in mine
+                      if r.get("repeat", 0) in ours and ours[r.get("repeat", 0)] > 0]
+            if law != "ours" and ratios:
+                entry["vs_ours"] = _spread(ratios)
+            out.append(entry)
+    return out
+
+
+def summary_table(entries: list[dict[str, Any]]) -> str:
+    lines = [f"{'condition':<10}{'law':<13}{'tilt rms median [min-max]':>30}{'yaw rms median':>16}"
+             f"{'tilt / ours, same round':>32}"]
+    for e in entries:
+        t, y = e["tilt_rms"], e["yaw_rms"]
+        vs = e.get("vs_ours")
+        ratio = f"{vs['median']:.2f} [{vs['min']:.2f}-{vs['max']:.2f}]" if vs else ""
+        lines.append(f"{e['condition']:<10}{e['law']:<13}{t['median']:>12.4f} [{t['min']:.4f}-{t['max']:.4f}]"
+                     f"  n={t['n']}{y['median']:>12.4f}{ratio:>32}")
+    return "\n".join(lines)
+
+
 def table(rows: list[dict[str, Any]]) -> str:
     head = f"{'condition':<10}{'law':<13}" + "".join(f"{a + ' rms/pk':>17}" for a in ("roll", "pitch", "yaw", "tilt"))
     lines = [head]
@@ -280,9 +332,13 @@ def figure(rows: list[dict[str, Any]], path: Path, title: str) -> None:
     for ax, what in zip(axes, ("tilt", "yaw"), strict=True):
         w = 0.8 / len(laws)
         for i, law in enumerate(laws):
-            vals = [next((r.get(f"{what}_rms", np.nan) for r in rows if r["condition"] == c and r["law"] == law),
-                         np.nan) for c in conds]
-            ax.bar(np.arange(len(conds)) + i * w, vals, w, label=law)
+            cells = [[r[f"{what}_rms"] for r in rows if r["condition"] == c and r["law"] == law
+                      and f"{what}_rms" in r] for c in conds]
+            vals = np.array([np.median(v) if v else np.nan for v in cells])  # one flight: its value
+            lo = np.array([vals[j] - min(v) if v else 0.0 for j, v in enumerate(cells)])
+            hi = np.array([max(v) - vals[j] if v else 0.0 for j, v in enumerate(cells)])
+            ax.bar(np.arange(len(conds)) + i * w, vals, w, label=law,
+                   yerr=np.vstack([lo, hi]) if any(len(v) > 1 for v in cells) else None, capsize=2)
         ax.set_xticks(np.arange(len(conds)) + 0.4 - w / 2, conds)
         ax.set_ylabel(f"{what} error RMS, deg")
         ax.set_yscale("log")
@@ -301,10 +357,13 @@ def main() -> int:
     ap.add_argument("--params", help="parameter file for ours and the P loop (default: the autopilot's preset)")
     ap.add_argument("--rate", type=float, help="ATTITUDE rate every law flies at, Hz (default: the design's)")
     ap.add_argument("--hold-s", type=float, default=20.0)
+    ap.add_argument("--repeat", type=int, default=1, help="rounds per condition, laws rotated each round")
     ap.add_argument("--laws", default=",".join(LAWS))
     ap.add_argument("--conditions", help="comma-separated subset (default: all the SITL offers)")
     ap.add_argument("--out", type=Path, default=Path("bench-out/disturbance"))
     args = ap.parse_args()
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
     args.out.mkdir(parents=True, exist_ok=True)
     g = GroundStation(args.gcs)
     if g.flavour != args.autopilot:
@@ -316,21 +375,28 @@ def main() -> int:
             keep = args.conditions.split(",")
             dists = [d for d in dists if d.name in keep]
         first = True
+        laws = args.laws.split(",")
         for dist in dists:
-            for law in args.laws.split(","):
-                print(f"flying {dist.name} / {law} ...", flush=True)
-                row = fly(g, args, law, dist, first, args.out)
-                first = first and "error" in row
-                rows.append(row)
-                print(table([row]).splitlines()[-1], flush=True)
+            for n in range(args.repeat):
+                for law in rounds_order(laws, n):
+                    print(f"flying {dist.name} / {law}" + (f" (round {n + 1})" if args.repeat > 1 else "") + " ...",
+                          flush=True)
+                    row = fly(g, args, law, dist, first, args.out / f"round{n + 1}" if args.repeat > 1 else args.out)
+                    row["repeat"] = n
+                    first = first and "error" in row
+                    rows.append(row)
+                    print(table([row]).splitlines()[-1], flush=True)
     finally:
         g.close()
     meta = {"autopilot": args.autopilot, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "machine": f"{platform.machine()}, {platform.processor() or '?'}, Python {platform.python_version()}",
             "hold_s": args.hold_s, "params": args.params or "the autopilot's preset",
-            "rate_hz": args.rate or "the design's"}
-    (args.out / "results.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
+            "rate_hz": args.rate or "the design's", "repeat": args.repeat}
+    entries = summary(rows)
+    (args.out / "results.json").write_text(json.dumps({"meta": meta, "rows": rows, "summary": entries}, indent=2))
     print(table(rows))
+    if args.repeat > 1:
+        print(summary_table(entries))
     figure(rows, args.out / "disturbance.png", f"{args.autopilot} SITL: error RMS per condition and law "
            f"({meta['date']})")
     print(f"-> {args.out / 'results.json'}, {args.out / 'disturbance.png'}")
