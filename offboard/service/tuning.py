@@ -125,6 +125,7 @@ def _specs(v: Mapping[str, float]) -> list[ParamSpec]:
         f("NDO_ON", v["NDO_ON"], 0, 1, "int32", "1: the law uses the NDO's estimate; 0: d-hat = 0 (without NDO)"),
         f("ATT_FILT_S", v["ATT_FILT_S"], 0.0, 10.0, description="attitude complementary filter, s (0 off; D14)"),
         f("ATT_BIAS_ON", v["ATT_BIAS_ON"], 0, 1, "int32", "1: the attitude filter learns the rates' bias (D14)"),
+        f("NDO_BY_RATE", v["NDO_BY_RATE"], 0, 1, "int32", "1: the NDO compares the new rate alone (D22); 0: angle too"),
         *(f(f"TAU_{a}", v[f"TAU_{a}"], 0.002, 2.0, description=f"rate-loop time constant {a}, s") for a in _AXES),
         *(f(f"WN_{a}", v[f"WN_{a}"], 0.1, 300.0, description=f"attitude-loop omega_n {a}, rad/s") for a in _AXES),
         *(f(f"ZETA_{a}", v[f"ZETA_{a}"], 0.05, 5.0, description=f"attitude-loop zeta {a}") for a in _AXES),
@@ -202,6 +203,7 @@ class Tuner:
             "NDO_ON": 1,
             "ATT_FILT_S": pset.attitude_filter_s if attitude_filter_s is None else attitude_filter_s,
             "ATT_BIAS_ON": int(pset.rate_bias),
+            "NDO_BY_RATE": int(pset.ndo_residual == "rate"),
             "DELAY_S": delays[0],
             "DELAY_S_Y": delays[2],
             "RATE_LIM": inner.rate_limit_rad_s,
@@ -297,7 +299,7 @@ class Tuner:
                 "delay_samples": inner.delay_samples(ts) if output != "actuator" else 0,
                 "attitude_filter_s": v["ATT_FILT_S"],
                 "attitude_bias": bool(v["ATT_BIAS_ON"]),
-                "ndo_residual": self.pset.ndo_residual,  # from the file (D22), not tuned live
+                "ndo_residual": "rate" if v["NDO_BY_RATE"] else "angle",
                 "law": self.law,
                 "p_gain": self.p_gain,
             }

@@ -158,3 +158,33 @@ def test_switching_the_rate_bias_learning_off_and_on_in_flight_is_bumpless() -> 
             u = ctl.step(meas()).u
             plant.advance(u)
     assert ctl.attitude_filter.rate_bias[0] > 0.0
+
+
+def test_switching_what_the_observer_compares_in_flight_is_bumpless() -> None:
+    """NDO_BY_RATE 0 → 1 → 0 (D22) with the attitude filter on, under the plant's torque and an angle the rate does not
+    quite agree with: the command continues across each switch, and the estimate carries on from where it was."""
+    plant = RateLoop(0.05)
+
+    def meas(k: int) -> AttitudeMeasurement:
+        m = plant.meas()
+        wobble = 1e-3 * math.sin(0.05 * k)  # the estimator's angle off the rate's, slowly
+        return AttitudeMeasurement((m.euler_rad[0] + wobble, m.euler_rad[1], m.euler_rad[2]), m.euler_rate_rad_s)
+
+    ctl = controller(-8.0, -3.0, -20.0, 0.05, attitude_filter_s=0.5)
+    ctl.engage(meas(0))
+    u = (0.0, 0.0, 0.0)
+    k = 0
+    for residual in ("angle", "rate", "angle"):
+        if residual != ctl.ndo_residual:
+            d_before = ctl.observer.estimate
+            ctl = ctl.retuned(ndo_residual=residual)
+            assert ctl.ndo_residual == residual and ctl.observer.estimate == d_before
+            assert ctl.step(meas(k)).u == pytest.approx(u, abs=1e-9)
+        for _ in range(1500):
+            k += 1
+            u = ctl.step(meas(k)).u
+            plant.advance(u)
+        d = [e / TS**2 for e in ctl.observer.estimate]  # the plant's 0.5 rad/s²
+        assert d[1:] == pytest.approx([0.5, 0.5], rel=0.02)  # the axes whose angle agrees with their rate: either way
+        if residual == "rate":
+            assert d[0] == pytest.approx(0.5, rel=0.02)  # and roll too, its angle's wobble unseen (0.33-0.43 with it)

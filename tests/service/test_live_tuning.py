@@ -125,6 +125,11 @@ def test_a_ground_station_lists_reads_and_sets_the_services_parameters(
     echoed, _ = set_param(v, "ATT_BIAS_ON", 0)
     assert echoed == 0
     s.wait_for(r"parameter ATT_BIAS_ON = 0 applied", 5)
+    # what the NDO observes (D22): the paper's angle-and-rate in this preset, switched to the rate alone live
+    assert decode_param_value("px4", float(params["NDO_BY_RATE"].param_value), M.MAV_PARAM_TYPE_INT32) == 0
+    echoed, _ = set_param(v, "NDO_BY_RATE", 1)
+    assert echoed == 1
+    assert s.wait_for(r"parameter NDO_BY_RATE = 1 applied", 5)
 
 
 def test_invalid_and_destabilizing_sets_are_refused_with_the_unchanged_value_and_a_reason(
@@ -139,6 +144,7 @@ def test_invalid_and_destabilizing_sets_are_refused_with_the_unchanged_value_and
         ("CL_A2", 0.45, "not stable"),  # with CL_A1 = -1.92: a root at z = 1.65
         ("OUT_MODE", 1, "cannot change while in control"),
         ("ATT_BIAS_ON", 2, "outside"),
+        ("NDO_BY_RATE", -1, "outside"),
     ):
         echoed, texts = set_param(v, name, bad)
         was = decode_param_value("px4", float(before[name].param_value), int(before[name].param_type))
