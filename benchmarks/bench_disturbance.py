@@ -26,7 +26,9 @@ sent by a ground station on the SITL's GCS link at the first sample of ``--hold-
 station sees it (so the onset is in the hold; the values read back after it, a lost set is an error), the
 disturbance cleared, SIGINT (hand-back to the hold mode), 4 s for the autopilot to recover. Metrics per axis
 over the hold: RMS and peak of the attitude error (roll, pitch against level; yaw against the heading held at
-engage) and the tilt (√(φ² + θ²)).
+engage) and the tilt (√(φ² + θ²)). On PX4 SITL the same again for the simulator's ground truth
+(``true_*``: HIL_STATE_QUATERNION, which PX4 streams from SIH's vehicle_attitude_groundtruth when asked): ATTITUDE
+is the EKF's estimate, and in still air the laws differ by hundredths of a degree, the estimator's own size.
 
 ``--repeat N`` flies every condition N rounds, the laws in a rotated order each round (so none is always flown
 first after the last one's hand-back), and adds a summary: per condition and law the median, lowest and highest
@@ -54,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from offboard.link.ground_station import GroundStation, GroundStationError
+from offboard.link.mavlink import mavlink
 from sim_bridge.disturbance import eq30
 
 LAWS = {
@@ -156,16 +159,20 @@ class Service:
         return None
 
 
-def metrics(att: np.ndarray, heading: float) -> dict[str, float]:
+def metrics(att: np.ndarray, heading: float, prefix: str = "") -> dict[str, float]:
     roll, pitch = np.degrees(att[:, 1]), np.degrees(att[:, 2])
     yaw = np.degrees(np.unwrap(att[:, 3]) - heading)
     yaw = (yaw + 180.0) % 360.0 - 180.0
     tilt = np.hypot(roll, pitch)
     out: dict[str, float] = {}
     for name, v in (("roll", roll), ("pitch", pitch), ("yaw", yaw), ("tilt", tilt)):
-        out[f"{name}_rms"] = float(np.sqrt(np.mean(v**2)))
-        out[f"{name}_peak"] = float(np.max(np.abs(v)))
+        out[f"{prefix}{name}_rms"] = float(np.sqrt(np.mean(v**2)))
+        out[f"{prefix}{name}_peak"] = float(np.max(np.abs(v)))
     return out
+
+
+def heading_of(rows: np.ndarray) -> float:
+    return float(np.unwrap(rows[:, 3]).mean()) if len(rows) else 0.0
 
 
 def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance, first: bool,
@@ -188,14 +195,18 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
             return row
         time.sleep(8.0)
         g.drain()
-        heading_rows = g.attitude(0.5)
-        heading = float(np.unwrap(heading_rows[:, 3]).mean()) if len(heading_rows) else 0.0
+        truth: list[tuple[float, float, float, float]] | None = [] if g.flavour == "px4" else None
+        heading_rows = g.attitude(0.5, truth=truth)
+        heading = heading_of(heading_rows)
+        true_heading = heading_of(np.array(truth).reshape(-1, 4)) if truth is not None else 0.0
         for k in dist.params:  # each one's type, read now: the sets below do not wait for the autopilot
             g.param(k)
         g.drain()
         wall0 = time.monotonic()
         sent: list[tuple[float, dict[str, float]]] = []
-        att = g.attitude(args.hold_s, each=onset(g, dist, sent))
+        if truth is not None:
+            truth.clear()
+        att = g.attitude(args.hold_s, each=onset(g, dist, sent), truth=truth)
         wall = time.monotonic() - wall0
         if sent:
             write_sent(sent, out / f"{tag}.disturbance.csv")
@@ -204,6 +215,9 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
             g.param(k, v)
         missed = [k for k, v in took.items() if abs(v - dist.params[k]) > 1e-6 * max(1.0, abs(dist.params[k]))]
         row |= metrics(att, heading) if len(att) else {"error": "no ATTITUDE"}
+        if truth:
+            row |= metrics(np.array(truth), true_heading, "true_")
+            row["truth_samples"] = len(truth)
         if missed:
             row["error"] = f"the autopilot did not take {', '.join(missed)}"  # a lost set: not this disturbance
         row["samples"] = len(att)
@@ -286,6 +300,8 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             entry: dict[str, Any] = {"condition": cond, "law": law,
                                      "tilt_rms": _spread([r["tilt_rms"] for r in mine]),
                                      "yaw_rms": _spread([r["yaw_rms"] for r in mine])}
+            if all("true_tilt_rms" in r for r in mine):
+                entry["true_tilt_rms"] = _spread([r["true_tilt_rms"] for r in mine])
             ours = {r.get("repeat", 0): r["tilt_rms"] for r in good if r["condition"] == cond and r["law"] == "ours"}
             ratios = [r["tilt_rms"] / ours[r.get("repeat", 0)] for r in mine
                       if r.get("repeat", 0) in ours and ours[r.get("repeat", 0)] > 0]
@@ -302,8 +318,10 @@ def summary_table(entries: list[dict[str, Any]]) -> str:
         t, y = e["tilt_rms"], e["yaw_rms"]
         vs = e.get("vs_ours")
         ratio = f"{vs['median']:.2f} [{vs['min']:.2f}-{vs['max']:.2f}]" if vs else ""
+        tt = e.get("true_tilt_rms")
+        true = f"  true tilt {tt['median']:.4f} [{tt['min']:.4f}-{tt['max']:.4f}]" if tt else ""
         lines.append(f"{e['condition']:<10}{e['law']:<13}{t['median']:>12.4f} [{t['min']:.4f}-{t['max']:.4f}]"
-                     f"  n={t['n']}{y['median']:>12.4f}{ratio:>32}")
+                     f"  n={t['n']}{y['median']:>12.4f}{ratio:>32}{true}")
     return "\n".join(lines)
 
 
@@ -316,7 +334,8 @@ def table(rows: list[dict[str, Any]]) -> str:
             continue
         cells = "".join(f"{r[a + '_rms']:>9.2f}/{r[a + '_peak']:<7.2f}" for a in ("roll", "pitch", "yaw", "tilt"))
         trip = f"  TRIPPED: {r['tripped']}" if r["tripped"] else ""
-        lines.append(f"{r['condition']:<10}{r['law']:<13}{cells}{trip}")
+        true = f"  true tilt {r['true_tilt_rms']:.4f}/{r['true_tilt_peak']:.3f}" if "true_tilt_rms" in r else ""
+        lines.append(f"{r['condition']:<10}{r['law']:<13}{cells}{true}{trip}")
     return "\n".join(lines)
 
 
@@ -365,7 +384,10 @@ def main() -> int:
     if args.repeat < 1:
         ap.error("--repeat must be at least 1")
     args.out.mkdir(parents=True, exist_ok=True)
-    g = GroundStation(args.gcs)
+    streams = {mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0}
+    if args.autopilot == "px4":  # and SIH's ground truth
+        streams[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = 50.0
+    g = GroundStation(args.gcs, streams=streams)
     if g.flavour != args.autopilot:
         raise SystemExit(f"{args.gcs} is a {g.flavour} autopilot, not {args.autopilot}")
     rows: list[dict[str, Any]] = []

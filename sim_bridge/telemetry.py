@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 
+from offboard.control.kinematics import body_rates_from_euler_rates
 from offboard.control.model import Vec3
 from offboard.link.frames import (
     euler_from_quat,
@@ -79,6 +80,19 @@ def attitude_quaternion(ap: Autopilot) -> MAVLinkMessage:
     return mavlink.MAVLink_attitude_quaternion_message(_ms(ap.plant.t_s), w, x, y, z, p, q, r, (0.0, 0.0, 0.0, 0.0))
 
 
+def hil_state_quaternion(ap: Autopilot) -> MAVLinkMessage:
+    """The plant's *true* attitude and body rates, no sensor noise or delay: what PX4 SITL streams as
+    HIL_STATE_QUATERNION from its simulator's ground truth (PX4 SIH: vehicle_attitude_groundtruth)."""
+    e = ap.euler
+    body = ned_from_paper(body_rates_from_euler_rates(e, ap.euler_rate))
+    s = ap.plant.state
+    return mavlink.MAVLink_hil_state_quaternion_message(
+        round(ap.plant.t_s * 1e6), quat_from_euler(*wrap_euler(ned_from_paper(e))), body[0], body[1], body[2],
+        473977420, 85455940, round(1000 * (488.0 + s[2])), round(100 * s[3]), round(-100 * s[4]), round(-100 * s[5]),
+        0, 0, 0, 0, 0,
+    )
+
+
 def attitude_target(ap: Autopilot) -> MAVLinkMessage:
     rates = ned_from_paper(ap.rate_sp)
     return mavlink.MAVLink_attitude_target_message(
@@ -136,6 +150,7 @@ BUILDERS: dict[int, Callable[[Autopilot], MAVLinkMessage]] = {
     mavlink.MAVLINK_MSG_ID_ATTITUDE: attitude,
     mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: attitude_quaternion,
     mavlink.MAVLINK_MSG_ID_ATTITUDE_TARGET: attitude_target,
+    mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: hil_state_quaternion,
     mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: local_position_ned,
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: home_position,
     mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state,

@@ -22,6 +22,7 @@ from pymavlink import mavutil
 
 from offboard.errors import OffboardError
 from offboard.link.flavours import flavour_for_autopilot
+from offboard.link.frames import euler_from_quat
 from offboard.link.params import decode_param_value, encode_param_value
 
 __all__ = ["GroundStation", "GroundStationError"]
@@ -148,20 +149,29 @@ class GroundStation:
         return out
 
     def attitude(self, seconds: float, *, max_wall_factor: float = 3.0,
-                 each: Callable[[float], None] | None = None) -> np.ndarray:
+                 each: Callable[[float], None] | None = None,
+                 truth: list[tuple[float, float, float, float]] | None = None) -> np.ndarray:
         """Rows (t s, roll, pitch, yaw rad) of ATTITUDE covering ``seconds`` of the autopilot's clock
         (time_boot_ms), in at most ``max_wall_factor`` times that of wall time. ``each`` is called with every
-        row's time (s, the autopilot's clock) as it arrives: a schedule kept on the vehicle's clock."""
+        row's time (s, the autopilot's clock) as it arrives: a schedule kept on the vehicle's clock. ``truth``:
+        appended with the simulator's ground truth meanwhile, (t s, roll, pitch, yaw rad) of each
+        HIL_STATE_QUATERNION (PX4 SITL streams it when asked; its own clock, time_usec)."""
         rows: list[tuple[float, float, float, float]] = []
         deadline = time.monotonic() + max_wall_factor * seconds
+        kinds = ["ATTITUDE", "HIL_STATE_QUATERNION"] if truth is not None else "ATTITUDE"
         while (left := deadline - time.monotonic()) > 0:
-            a = self.m.recv_match(type="ATTITUDE", blocking=True, timeout=min(left, 1.0))
-            if a is not None and a.get_srcComponent() == 1 and a.get_srcSystem() == self.sysid:
-                rows.append((a.time_boot_ms / 1000.0, a.roll, a.pitch, a.yaw))
-                if each is not None:
-                    each(rows[-1][0])
-                if rows[-1][0] - rows[0][0] >= seconds:
-                    break
+            a = self.m.recv_match(type=kinds, blocking=True, timeout=min(left, 1.0))
+            if a is None or a.get_srcComponent() != 1 or a.get_srcSystem() != self.sysid:
+                continue
+            if a.get_type() == "HIL_STATE_QUATERNION":
+                if truth is not None:
+                    truth.append((a.time_usec / 1e6, *euler_from_quat(tuple(a.attitude_quaternion))))
+                continue
+            rows.append((a.time_boot_ms / 1000.0, a.roll, a.pitch, a.yaw))
+            if each is not None:
+                each(rows[-1][0])
+            if rows[-1][0] - rows[0][0] >= seconds:
+                break
         return np.array(rows).reshape(-1, 4)
 
     def land_and_disarm(self, timeout_s: float = 120.0) -> None:

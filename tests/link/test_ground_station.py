@@ -70,6 +70,28 @@ def test_attitude_is_streamed_as_asked_and_timed_by_the_vehicle(start_bridge: Ca
         g.close()
 
 
+def test_the_simulators_ground_truth_is_read_beside_the_estimate(start_bridge: Callable[..., Bridge]) -> None:
+    """HIL_STATE_QUATERNION, as PX4 SITL streams SIH's ground truth when asked: the bridge's plant without its
+    sensor's noise, read meanwhile by attitude(truth=...) on the autopilot's clock."""
+    port = free_port()
+    start_bridge("--flavour", "px4", "--sysid", "3", connect_urls=[f"udpout:127.0.0.1:{port}"])
+    g = GroundStation(f"udpin:127.0.0.1:{port}", streams={M.MAVLINK_MSG_ID_ATTITUDE: 40.0,
+                                                          M.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: 20.0}, timeout_s=15.0)
+    try:
+        g.wait_mode("POSCTL")
+        assert g.param("SIM_NOISE_ATT", 0.5) == pytest.approx(0.5)
+        g.drain()
+        truth: list[tuple[float, float, float, float]] = []
+        att = g.attitude(2.0, truth=truth)
+        true = np.array(truth)
+        assert 30 <= len(true) <= 50  # 20 Hz for ~2 s
+        assert np.all(np.diff(true[:, 0]) > 0) and true[0, 0] >= att[0, 0] - 0.1 and true[-1, 0] <= att[-1, 0] + 0.1
+        assert np.degrees(np.std(att[:, 1])) > 0.3  # the estimate carries the 0.5° of noise asked
+        assert np.degrees(np.max(np.abs(true[:, 1:3]))) < 0.01  # the vehicle itself, level on the ground
+    finally:
+        g.close()
+
+
 def test_no_autopilot_is_a_clear_error() -> None:
     with pytest.raises(GroundStationError, match="no HEARTBEAT from an autopilot"):
         GroundStation(f"udpin:127.0.0.1:{free_port()}", timeout_s=1.0)
