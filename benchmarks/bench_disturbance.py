@@ -218,6 +218,8 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
         if truth:
             row |= metrics(np.array(truth), true_heading, "true_")
             row["truth_samples"] = len(truth)
+            np.savetxt(out / f"{tag}.truth.csv", np.array(truth), fmt="%.6f", delimiter=",",
+                       header="time_s,roll_rad,pitch_rad,yaw_rad (ground truth, HIL_STATE_QUATERNION)", comments="")
         if missed:
             row["error"] = f"the autopilot did not take {', '.join(missed)}"  # a lost set: not this disturbance
         row["samples"] = len(att)
