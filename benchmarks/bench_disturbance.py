@@ -26,9 +26,10 @@ sent by a ground station on the SITL's GCS link at the first sample of ``--hold-
 station sees it (so the onset is in the hold; the values read back after it, a lost set is an error), the
 disturbance cleared, SIGINT (hand-back to the hold mode), 4 s for the autopilot to recover. Metrics per axis
 over the hold: RMS and peak of the attitude error (roll, pitch against level; yaw against the heading held at
-engage) and the tilt (√(φ² + θ²)). On PX4 SITL the same again for the simulator's ground truth
-(``true_*``: HIL_STATE_QUATERNION, which PX4 streams from SIH's vehicle_attitude_groundtruth when asked): ATTITUDE
-is the EKF's estimate, and in still air the laws differ by hundredths of a degree, the estimator's own size.
+engage) and the tilt (√(φ² + θ²)). The same again for the simulator's ground truth (``true_*``, and its rows in
+``LAW.truth.csv``): PX4 streams SIH's vehicle_attitude_groundtruth as HIL_STATE_QUATERNION when asked, ArduPilot
+SITL its physics' attitude as SIMSTATE. ATTITUDE is the EKF's estimate, and in still air the laws differ by
+hundredths of a degree, the estimator's own size.
 
 ``--repeat N`` flies every condition N rounds, the laws in a rotated order each round (so none is always flown
 first after the last one's hand-back), and adds a summary: per condition and law the median, lowest and highest
@@ -195,17 +196,16 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
             return row
         time.sleep(8.0)
         g.drain()
-        truth: list[tuple[float, float, float, float]] | None = [] if g.flavour == "px4" else None
+        truth: list[tuple[float, float, float, float]] = []
         heading_rows = g.attitude(0.5, truth=truth)
         heading = heading_of(heading_rows)
-        true_heading = heading_of(np.array(truth).reshape(-1, 4)) if truth is not None else 0.0
+        true_heading = heading_of(np.array(truth).reshape(-1, 4))
         for k in dist.params:  # each one's type, read now: the sets below do not wait for the autopilot
             g.param(k)
         g.drain()
         wall0 = time.monotonic()
         sent: list[tuple[float, dict[str, float]]] = []
-        if truth is not None:
-            truth.clear()
+        truth.clear()
         att = g.attitude(args.hold_s, each=onset(g, dist, sent), truth=truth)
         wall = time.monotonic() - wall0
         if sent:
@@ -219,7 +219,7 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
             row |= metrics(np.array(truth), true_heading, "true_")
             row["truth_samples"] = len(truth)
             np.savetxt(out / f"{tag}.truth.csv", np.array(truth), fmt="%.6f", delimiter=",",
-                       header="time_s,roll_rad,pitch_rad,yaw_rad (ground truth, HIL_STATE_QUATERNION)", comments="")
+                       header="time_s,roll_rad,pitch_rad,yaw_rad (ground truth)", comments="")
         if missed:
             row["error"] = f"the autopilot did not take {', '.join(missed)}"  # a lost set: not this disturbance
         row["samples"] = len(att)
@@ -386,9 +386,9 @@ def main() -> int:
     if args.repeat < 1:
         ap.error("--repeat must be at least 1")
     args.out.mkdir(parents=True, exist_ok=True)
-    streams = {mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0}
-    if args.autopilot == "px4":  # and SIH's ground truth
-        streams[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = 50.0
+    truth_id = (mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION if args.autopilot == "px4"
+                else mavlink.MAVLINK_MSG_ID_SIMSTATE)
+    streams = {mavlink.MAVLINK_MSG_ID_ATTITUDE: 50.0, truth_id: 50.0}  # the estimate, and the simulator's truth
     g = GroundStation(args.gcs, streams=streams)
     if g.flavour != args.autopilot:
         raise SystemExit(f"{args.gcs} is a {g.flavour} autopilot, not {args.autopilot}")

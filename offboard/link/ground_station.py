@@ -155,17 +155,21 @@ class GroundStation:
         (time_boot_ms), in at most ``max_wall_factor`` times that of wall time. ``each`` is called with every
         row's time (s, the autopilot's clock) as it arrives: a schedule kept on the vehicle's clock. ``truth``:
         appended with the simulator's ground truth meanwhile, (t s, roll, pitch, yaw rad) of each
-        HIL_STATE_QUATERNION (PX4 SITL streams it when asked; its own clock, time_usec)."""
+        HIL_STATE_QUATERNION (PX4 SITL streams it when asked; its own clock, time_usec) or SIMSTATE (ArduPilot
+        SITL's physics; it carries no time: the last ATTITUDE's is given)."""
         rows: list[tuple[float, float, float, float]] = []
         deadline = time.monotonic() + max_wall_factor * seconds
-        kinds = ["ATTITUDE", "HIL_STATE_QUATERNION"] if truth is not None else "ATTITUDE"
+        kinds = ["ATTITUDE", "HIL_STATE_QUATERNION", "SIMSTATE"] if truth is not None else "ATTITUDE"
         while (left := deadline - time.monotonic()) > 0:
             a = self.m.recv_match(type=kinds, blocking=True, timeout=min(left, 1.0))
             if a is None or a.get_srcComponent() != 1 or a.get_srcSystem() != self.sysid:
                 continue
-            if a.get_type() == "HIL_STATE_QUATERNION":
-                if truth is not None:
-                    truth.append((a.time_usec / 1e6, *euler_from_quat(tuple(a.attitude_quaternion))))
+            kind = a.get_type()
+            if kind == "HIL_STATE_QUATERNION" and truth is not None:
+                truth.append((a.time_usec / 1e6, *euler_from_quat(tuple(a.attitude_quaternion))))
+                continue
+            if kind == "SIMSTATE" and truth is not None:
+                truth.append((rows[-1][0] if rows else math.nan, a.roll, a.pitch, a.yaw))
                 continue
             rows.append((a.time_boot_ms / 1000.0, a.roll, a.pitch, a.yaw))
             if each is not None:
