@@ -15,7 +15,7 @@ actually applied (after saturation), so saturation is not mistaken for a disturb
 What x2(k+1) is observed as (D22). D1 measures x2 = Ξ(k) + T·Ξ̇(k), so x2(k+1) − x2(k) holds the new *angle*
 sample's step Ξ(k+1) − Ξ(k) besides the rate's: wherever the autopilot's angle and its rate disagree (an EKF's
 corrections, which no gyro sees) the residual reads the difference, over T², as an acceleration. On PX4 SIH in
-still air that is 10× the rest of d̂ below 0.25 Hz, where the vehicle follows it (2026-12-25, docs/disturbance.md).
+still air that is 10× the rest of d̂ below 0.25 Hz (2026-12-25, docs/paper-decisions.md D22).
 With ``t_rate`` given, :meth:`update` observes x2(k+1) as x2(k) + T·Ξ̇(k+1) instead: the model's own shift
 x1(k+1) = x2(k) and the new rate, so only the rate equation is compared — on a rate-loop model exactly the
 forward-Euler ω(k+1) − ω(k) = T(ω̇ model + d). The two are the same where angle and rate agree (the models of

@@ -88,3 +88,15 @@ def test_the_file_states_the_model_reading_of_the_output_identified(tmp_path: Pa
     flown = load_param_set(out)
     assert flown.inner_loop.output == "attitude"
     assert str(flown.interpretation["model"]).startswith("attitude output:")
+
+
+def test_what_the_base_observer_compares_goes_with_the_file(tmp_path: Path) -> None:
+    """A base that observes by the rate alone (D22, ``[controller] ndo_residual``) writes a file that does too."""
+    text = resolve_param_path("rates_ardupilot_250hz").read_text()
+    base_path = tmp_path / "base.toml"
+    base_path.write_text(text.replace("[controller]\n", '[controller]\nndo_residual = "rate"\n', 1))
+    base = load_param_set(base_path)
+    assert base.ndo_residual == "rate"
+    out = tmp_path / "ap.toml"
+    out.write_text(tomli_w.dumps(design_file(base, "rates", FITS, 250.0, "ardupilot", out, _choices())))
+    assert load_param_set(out).ndo_residual == "rate"
