@@ -70,7 +70,7 @@ def test_mavproxy_parm_files_are_read_and_written_by_pymavlink_too(mine: Path, t
     assert cli("export", "--params", str(mine), str(ours)).returncode == 0
     loaded = mavparm.MAVParmDict()
     assert loaded.load(str(ours))  # pymavlink's own reader
-    assert loaded["TAU_R"] == pytest.approx(0.05) and len(loaded) == 51  # 39, and yaw's twelve _Y (D16, D21)
+    assert loaded["TAU_R"] == pytest.approx(0.05) and len(loaded) == 52  # 40, and yaw's twelve _Y (D16, D21, D22)
     loaded["TAU_Y"] = 0.08
     theirs = tmp_path / "theirs.parm"
     loaded.save(str(theirs), verbose=False)  # pymavlink's own writer (as MAVProxy's `param save`)
