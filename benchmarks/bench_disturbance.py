@@ -216,9 +216,10 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
         missed = [k for k, v in took.items() if abs(v - dist.params[k]) > 1e-6 * max(1.0, abs(dist.params[k]))]
         row |= metrics(att, heading) if len(att) else {"error": "no ATTITUDE"}
         if truth:
-            row |= metrics(np.array(truth), true_heading, "true_")
-            row["truth_samples"] = len(truth)
-            np.savetxt(out / f"{tag}.truth.csv", np.array(truth), fmt="%.6f", delimiter=",",
+            true = np.array(truth)
+            row |= metrics(true, true_heading, "true_")
+            row["truth_samples"] = len(true)
+            np.savetxt(out / f"{tag}.truth.csv", true, fmt="%.6f", delimiter=",",
                        header="time_s,roll_rad,pitch_rad,yaw_rad (ground truth)", comments="")
         if missed:
             row["error"] = f"the autopilot did not take {', '.join(missed)}"  # a lost set: not this disturbance
@@ -295,6 +296,7 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     good = [r for r in rows if "error" not in r and not r.get("tripped")]
     out = []
     for cond in dict.fromkeys(r["condition"] for r in rows):
+        ours = {r.get("repeat", 0): r["tilt_rms"] for r in good if r["condition"] == cond and r["law"] == "ours"}
         for law in dict.fromkeys(r["law"] for r in rows if r["condition"] == cond):
             mine = [r for r in good if r["condition"] == cond and r["law"] == law]
             if not mine:
@@ -304,9 +306,7 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
                                      "yaw_rms": _spread([r["yaw_rms"] for r in mine])}
             if all("true_tilt_rms" in r for r in mine):
                 entry["true_tilt_rms"] = _spread([r["true_tilt_rms"] for r in mine])
-            ours = {r.get("repeat", 0): r["tilt_rms"] for r in good if r["condition"] == cond and r["law"] == "ours"}
-            ratios = [r["tilt_rms"] / ours[r.get("repeat", 0)] for r in mine
-                      if r.get("repeat", 0) in ours and ours[r.get("repeat", 0)] > 0]
+            ratios = [r["tilt_rms"] / ours[n] for r in mine if (n := r.get("repeat", 0)) in ours and ours[n] > 0]
             if law != "ours" and ratios:
                 entry["vs_ours"] = _spread(ratios)
             out.append(entry)
