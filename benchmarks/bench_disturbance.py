@@ -29,13 +29,16 @@ over the hold: RMS and peak of the attitude error (roll, pitch against level; ya
 engage) and the tilt (√(φ² + θ²)). The same again for the simulator's ground truth (``true_*``, and its rows in
 ``LAW.truth.csv``): PX4 streams SIH's vehicle_attitude_groundtruth as HIL_STATE_QUATERNION when asked, ArduPilot
 SITL its physics' attitude as SIMSTATE. ATTITUDE is the EKF's estimate, and in still air the laws differ by
-hundredths of a degree, the estimator's own size.
+hundredths of a degree, the estimator's own size. ``tilt_dev_rms`` (and ``true_tilt_dev_rms``) is the tilt about
+the hold's mean roll and pitch: on the truth, what the law moves without the estimator's steady bias (ArduCopter's
+SIMSTATE sits ~0.1° off the level its EKF reports).
 
 ``--repeat N`` flies every condition N rounds, the laws in a rotated order each round (so none is always flown
 first after the last one's hand-back), and adds a summary: per condition and law the median, lowest and highest
 tilt and yaw RMS over the rounds, and each law's tilt against ours *within a round* (the median and range of
-those ratios). Run-to-run spread is the point: PX4 SIH's still-air tilt of one design differs by 10–40 % between
-20–60 s holds (2026-12-25), as much as the NDO's still-air cost itself, so one flight of each says little there.
+those ratios; with the truth also of the true tilt and of the true tilt about its mean). Run-to-run spread is
+the point: PX4 SIH's still-air tilt of one design differs by 10–40 % between 20–60 s holds (2026-12-25), as much
+as the NDO's still-air cost itself, so one flight of each says little there.
 """
 
 from __future__ import annotations
@@ -169,6 +172,9 @@ def metrics(att: np.ndarray, heading: float, prefix: str = "") -> dict[str, floa
     for name, v in (("roll", roll), ("pitch", pitch), ("yaw", yaw), ("tilt", tilt)):
         out[f"{prefix}{name}_rms"] = float(np.sqrt(np.mean(v**2)))
         out[f"{prefix}{name}_peak"] = float(np.max(np.abs(v)))
+    # About the hold's own mean level: what the law moves, without the offset between the estimate it holds level
+    # and the truth (on the truth that offset is the estimator's bias, which no attitude law can see)
+    out[f"{prefix}tilt_dev_rms"] = float(np.sqrt(np.var(roll) + np.var(pitch)))
     return out
 
 
@@ -290,13 +296,24 @@ def _spread(values: list[float]) -> dict[str, float]:
             "n": len(values)}
 
 
+def _round_ratios(mine: list[dict[str, Any]], ours: dict[int, dict[str, Any]], key: str) -> list[float]:
+    """``key`` of each of ``mine`` over ours of the same round, where both have it."""
+    out = []
+    for r in mine:
+        o = ours.get(r.get("repeat", 0))
+        if o is not None and key in r and o.get(key, 0.0) > 0:
+            out.append(r[key] / o[key])
+    return out
+
+
 def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     """Per condition and law over the rounds (``repeat``): tilt and yaw RMS as median/min/max, and the law's tilt
-    RMS over ours in the same round (``vs_ours``; rounds where either errored are left out)."""
+    RMS over ours in the same round (``vs_ours``; rounds where either errored are left out). With the truth, the
+    same of the true tilt (``true_vs_ours``) and of the true tilt about its mean (``true_dev_vs_ours``)."""
     good = [r for r in rows if "error" not in r and not r.get("tripped")]
     out = []
     for cond in dict.fromkeys(r["condition"] for r in rows):
-        ours = {r.get("repeat", 0): r["tilt_rms"] for r in good if r["condition"] == cond and r["law"] == "ours"}
+        ours_rows = {r.get("repeat", 0): r for r in good if r["condition"] == cond and r["law"] == "ours"}
         for law in dict.fromkeys(r["law"] for r in rows if r["condition"] == cond):
             mine = [r for r in good if r["condition"] == cond and r["law"] == law]
             if not mine:
@@ -304,11 +321,15 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             entry: dict[str, Any] = {"condition": cond, "law": law,
                                      "tilt_rms": _spread([r["tilt_rms"] for r in mine]),
                                      "yaw_rms": _spread([r["yaw_rms"] for r in mine])}
-            if all("true_tilt_rms" in r for r in mine):
-                entry["true_tilt_rms"] = _spread([r["true_tilt_rms"] for r in mine])
-            ratios = [r["tilt_rms"] / ours[n] for r in mine if (n := r.get("repeat", 0)) in ours and ours[n] > 0]
-            if law != "ours" and ratios:
-                entry["vs_ours"] = _spread(ratios)
+            for key in ("tilt_dev_rms", "true_tilt_rms", "true_tilt_dev_rms"):
+                if all(key in r for r in mine):
+                    entry[key] = _spread([r[key] for r in mine])
+            if law != "ours":
+                for key, name in (("tilt_rms", "vs_ours"), ("true_tilt_rms", "true_vs_ours"),
+                                  ("true_tilt_dev_rms", "true_dev_vs_ours")):
+                    ratios = _round_ratios(mine, ours_rows, key)
+                    if ratios:
+                        entry[name] = _spread(ratios)
             out.append(entry)
     return out
 
@@ -320,8 +341,13 @@ def summary_table(entries: list[dict[str, Any]]) -> str:
         t, y = e["tilt_rms"], e["yaw_rms"]
         vs = e.get("vs_ours")
         ratio = f"{vs['median']:.2f} [{vs['min']:.2f}-{vs['max']:.2f}]" if vs else ""
-        tt = e.get("true_tilt_rms")
-        true = f"  true tilt {tt['median']:.4f} [{tt['min']:.4f}-{tt['max']:.4f}]" if tt else ""
+        true = ""
+        for key, label in (("true_tilt_rms", "true tilt"), ("true_tilt_dev_rms", "about its mean")):
+            if (tt := e.get(key)) is not None:
+                true += f"  {label} {tt['median']:.4f} [{tt['min']:.4f}-{tt['max']:.4f}]"
+        for key, label in (("true_vs_ours", "true / ours"), ("true_dev_vs_ours", "about mean / ours")):
+            if (vs := e.get(key)) is not None:
+                true += f"  {label} {vs['median']:.2f} [{vs['min']:.2f}-{vs['max']:.2f}]"
         lines.append(f"{e['condition']:<10}{e['law']:<13}{t['median']:>12.4f} [{t['min']:.4f}-{t['max']:.4f}]"
                      f"  n={t['n']}{y['median']:>12.4f}{ratio:>32}{true}")
     return "\n".join(lines)

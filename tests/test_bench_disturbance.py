@@ -54,3 +54,33 @@ def test_the_figure_draws_the_rounds_spread(tmp_path: Path) -> None:
     rows = [_row("still", law, n, t) for n, (law, t) in enumerate([("ours", 0.02), ("ours", 0.03), ("p", 0.01)])]
     bench.figure(rows, tmp_path / "f.png", "test")
     assert (tmp_path / "f.png").stat().st_size > 1000
+
+
+def test_the_tilt_about_its_mean_leaves_out_a_steady_offset() -> None:
+    """A vehicle held 0.1° off in roll (an estimator's bias, on the truth) swinging ±0.02° in pitch at 1 Hz: its
+    tilt RMS carries the offset, its tilt about the mean only the swing (0.02/√2 over whole periods)."""
+    import numpy as np
+
+    t = np.arange(0.0, 10.0, 0.01)
+    att = np.column_stack([t, np.full_like(t, np.radians(0.1)), np.radians(0.02) * np.sin(2 * np.pi * t),
+                           np.zeros_like(t)])
+    m = bench.metrics(att, 0.0)
+    assert m["tilt_rms"] == pytest.approx(np.sqrt(0.1**2 + 0.02**2 / 2), rel=1e-3)
+    assert m["tilt_dev_rms"] == pytest.approx(0.02 / np.sqrt(2), rel=1e-3)
+    assert bench.metrics(att, 0.0, "true_")["true_tilt_dev_rms"] == m["tilt_dev_rms"]
+
+
+def test_the_summary_compares_the_truth_round_by_round() -> None:
+    rows = [_row("still", "ours", n, 0.02, true_tilt_rms=t, true_tilt_dev_rms=d)
+            for n, (t, d) in enumerate([(0.10, 0.04), (0.12, 0.05)])]
+    rows += [_row("still", "ours-no-ndo", n, 0.02, true_tilt_rms=t, true_tilt_dev_rms=d)
+             for n, (t, d) in enumerate([(0.12, 0.02), (0.12, 0.10)])]
+    rows.append(_row("still", "p", 0, 0.02))  # flown without the truth: no true ratio, and no error
+    by = {e["law"]: e for e in bench.summary(rows)}
+    none = by["ours-no-ndo"]
+    assert none["true_vs_ours"] == {"median": pytest.approx(1.1), "min": pytest.approx(1.0),
+                                    "max": pytest.approx(1.2), "n": 2}
+    assert none["true_dev_vs_ours"]["min"] == pytest.approx(0.5) and none["true_dev_vs_ours"]["max"] == 2.0
+    assert "true_vs_ours" not in by["p"] and "true_tilt_rms" not in by["p"]
+    text = bench.summary_table(bench.summary(rows))
+    assert "true / ours 1.10 [1.00-1.20]" in text and "about mean / ours 1.25 [0.50-2.00]" in text
