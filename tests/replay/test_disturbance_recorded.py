@@ -18,6 +18,7 @@ today is held by the sitl group and the benchmark, which regenerate flights like
 
 from __future__ import annotations
 
+import math
 import tomllib
 from pathlib import Path
 
@@ -27,6 +28,7 @@ import pytest
 from tests.replay.recorded import OURS, frames
 
 PRESET = Path(__file__).resolve().parents[2] / "params" / "rates_ardupilot.toml"
+PX4_PRESET = PRESET.with_name("rates_px4.toml")
 TWIST = {"roll": ("SIM_TWIST_X", 0), "pitch": ("SIM_TWIST_Y", 1), "yaw": ("SIM_TWIST_Z", 2)}
 
 
@@ -88,9 +90,11 @@ def test_the_twist_is_the_loops_residual_and_the_observer_estimates_its_onset() 
         assert abs(float(np.mean(later))) < 0.2 * injected[param], (axis, later)  # the autopilot took it over
 
 
-def _residual(t: np.ndarray, rates: np.ndarray, cmds: np.ndarray, axis: str, i: int) -> np.ndarray:
-    """ω̇ − (K·u(t − d) − ω)/τ on one axis, with the τ, K, d the preset records (what the observer's model misses)."""
-    ident = tomllib.loads(PRESET.read_text())["identification"][axis]
+def _residual(t: np.ndarray, rates: np.ndarray, cmds: np.ndarray, axis: str, i: int,
+              preset: Path = PRESET) -> np.ndarray:
+    """ω̇ − (K·u(t − d) − ω)/τ on one axis, with the τ, K, d the preset records (what the observer's model misses);
+    the recording at 100 Hz."""
+    ident = tomllib.loads(preset.read_text())["identification"][axis]
     n = round(ident["delay_s"] / 0.01)
     u = np.concatenate([np.zeros(n), cmds[:-n, i]]) if n else cmds[:, i]
     return np.asarray(np.gradient(rates[:, i], t) - (ident["gain"] * u - rates[:, i]) / ident["tau_s"])
@@ -128,3 +132,43 @@ def test_the_weak_motor_is_the_loops_residual_and_the_swing_back_is_the_observer
     share_first = tilt2[(t >= onset + 0.05) & (t < onset + 0.2)].sum() / tilt2[hold].sum()
     share_back = tilt2[back].sum() / tilt2[hold].sum()
     assert share_first >= 0.3 and share_back >= 0.45 and share_first + share_back >= 0.85, (share_first, share_back)
+
+
+@pytest.mark.parametrize(("name", "rate_integrator"), [("px4_motor_ours", True), ("px4_motor_ours_rate_i0", False)])
+def test_px4s_rate_integrator_takes_the_weak_motor_over_and_without_one_the_observer_holds_it(
+    name: str, rate_integrator: bool
+) -> None:
+    """PX4 SIH's ``CA_ROTOR0_CT`` × 1.25 (the allocation gives rotor 0 80 % of the thrust it needs: a steady roll
+    and pitch torque), flown by ours (preset rates_px4 as shipped, 100 Hz) with PX4 at its defaults
+    (``px4_motor_ours``, 2026-12-25 04:49 UTC; MC_ROLLRATE_I / MC_PITCHRATE_I 0.2) and with PX4 started with its
+    rate integrators at 0 (``px4_motor_ours_rate_i0``, 06:03 UTC): the paper's plant, with no integrator below the
+    observer. With PX4's integrator the torque the identified loop does not explain is gone within seconds, and
+    our d̂ with it: the observer's share is the onset, which is why its ratio to no NDO is 1.15× there. Without
+    it the torque stays, d̂ holds it to a few per cent — the observer is the integrator, the law flies a standing
+    rate setpoint (PX4's rate loop is P alone) — and the vehicle's tilt over the hold is the same as with PX4's
+    integrator: the NDO does what that integrator did, no better (docs/disturbance.md)."""
+    injected, onset, t, rates, cmds, dhat, ang = read(name, prefix="CA_ROTOR0_CT")
+    assert injected == {"CA_ROTOR0_CT": pytest.approx(8.125)}
+
+    def mean(x: np.ndarray, a: float, b: float) -> float:
+        return float(x[(t >= onset + a) & (t < onset + b)].mean())
+
+    for axis, i, sign in (("roll", 0, 1.0), ("pitch", 1, -1.0)):  # rotor 0, front right: roll right, pitch down
+        res = _residual(t, rates, cmds, axis, i, PX4_PRESET)
+        onset_torque, late = sign * mean(res, 0.0, 0.2), sign * mean(res, 5.0, 18.0)
+        assert abs(mean(res, -3.0, 0.0)) < 0.1, axis  # still air: the model explains the loop
+        assert 3.0 < onset_torque < 7.0, (axis, onset_torque)
+        series = np.array([(s, v) for s, n, v in dhat if n == "DHAT_" + axis[0].upper()])
+        d_late = sign * float(series[(series[:, 0] >= 5.0) & (series[:, 0] < 18.0), 1].mean())
+        assert (sign * series[(series[:, 0] >= 0.0) & (series[:, 0] < 0.5), 1]).max() > 0.5 * onset_torque
+        command = math.degrees(sign * mean(cmds[:, i], 5.0, 18.0))
+        if rate_integrator:
+            assert abs(late) < 0.05 * onset_torque and abs(d_late) < 0.05 * onset_torque, (axis, late, d_late)
+            assert abs(command) < 0.2, (axis, command)
+        else:
+            assert late > 0.9 * onset_torque, (axis, late, onset_torque)
+            assert d_late == pytest.approx(late, rel=0.05), axis
+            assert command < -10.0, (axis, command)  # a standing rate error against the torque
+    deg = np.degrees(ang[(t >= onset) & (t < onset + 20.0)])
+    tilt_rms = float(np.sqrt(np.mean(deg[:, 0] ** 2 + deg[:, 1] ** 2)))
+    assert 0.08 < tilt_rms < 0.12, tilt_rms  # 0.095° and 0.098° in the benchmark's tables
