@@ -90,13 +90,17 @@ def test_the_file_states_the_model_reading_of_the_output_identified(tmp_path: Pa
     assert str(flown.interpretation["model"]).startswith("attitude output:")
 
 
-def test_what_the_base_observer_compares_goes_with_the_file(tmp_path: Path) -> None:
-    """A base that observes by the rate alone (D22, ``[controller] ndo_residual``) writes a file that does too."""
+@pytest.mark.parametrize("residual", ["angle", "rate"])
+def test_what_the_base_observer_compares_goes_with_the_file(tmp_path: Path, residual: str) -> None:
+    """What the base's observer compares (D22, ``[controller] ndo_residual``) is what the file's does: the shipped
+    ArduPilot base observes by the rate alone (since 2026-12-25), and one edited back to D1's angle writes angle."""
     text = resolve_param_path("rates_ardupilot_250hz").read_text()
+    key = '[controller]\nndo_residual = "rate"\n'
+    assert key in text
     base_path = tmp_path / "base.toml"
-    base_path.write_text(text.replace("[controller]\n", '[controller]\nndo_residual = "rate"\n', 1))
+    base_path.write_text(text.replace(key, f'[controller]\nndo_residual = "{residual}"\n', 1))
     base = load_param_set(base_path)
-    assert base.ndo_residual == "rate"
+    assert base.ndo_residual == residual
     out = tmp_path / "ap.toml"
     out.write_text(tomli_w.dumps(design_file(base, "rates", FITS, 250.0, "ardupilot", out, _choices())))
-    assert load_param_set(out).ndo_residual == "rate"
+    assert load_param_set(out).ndo_residual == residual
