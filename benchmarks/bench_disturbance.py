@@ -321,7 +321,7 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
             entry: dict[str, Any] = {"condition": cond, "law": law,
                                      "tilt_rms": _spread([r["tilt_rms"] for r in mine]),
                                      "yaw_rms": _spread([r["yaw_rms"] for r in mine])}
-            for key in ("tilt_dev_rms", "true_tilt_rms", "true_tilt_dev_rms"):
+            for key in ("tilt_dev_rms", "true_tilt_rms", "true_tilt_dev_rms", "true_yaw_rms"):
                 if all(key in r for r in mine):
                     entry[key] = _spread([r[key] for r in mine])
             if law != "ours":
@@ -342,7 +342,8 @@ def summary_table(entries: list[dict[str, Any]]) -> str:
         vs = e.get("vs_ours")
         ratio = f"{vs['median']:.2f} [{vs['min']:.2f}-{vs['max']:.2f}]" if vs else ""
         true = ""
-        for key, label in (("true_tilt_rms", "true tilt"), ("true_tilt_dev_rms", "about its mean")):
+        for key, label in (("true_tilt_rms", "true tilt"), ("true_tilt_dev_rms", "about its mean"),
+                           ("true_yaw_rms", "true yaw")):
             if (tt := e.get(key)) is not None:
                 true += f"  {label} {tt['median']:.4f} [{tt['min']:.4f}-{tt['max']:.4f}]"
         for key, label in (("true_vs_ours", "true / ours"), ("true_dev_vs_ours", "about mean / ours")):

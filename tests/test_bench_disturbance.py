@@ -71,9 +71,9 @@ def test_the_tilt_about_its_mean_leaves_out_a_steady_offset() -> None:
 
 
 def test_the_summary_compares_the_truth_round_by_round() -> None:
-    rows = [_row("still", "ours", n, 0.02, true_tilt_rms=t, true_tilt_dev_rms=d)
+    rows = [_row("still", "ours", n, 0.02, true_tilt_rms=t, true_tilt_dev_rms=d, true_yaw_rms=0.3)
             for n, (t, d) in enumerate([(0.10, 0.04), (0.12, 0.05)])]
-    rows += [_row("still", "ours-no-ndo", n, 0.02, true_tilt_rms=t, true_tilt_dev_rms=d)
+    rows += [_row("still", "ours-no-ndo", n, 0.02, true_tilt_rms=t, true_tilt_dev_rms=d, true_yaw_rms=0.01 * (n + 1))
              for n, (t, d) in enumerate([(0.12, 0.02), (0.12, 0.10)])]
     rows.append(_row("still", "p", 0, 0.02))  # flown without the truth: no true ratio, and no error
     by = {e["law"]: e for e in bench.summary(rows)}
@@ -84,3 +84,4 @@ def test_the_summary_compares_the_truth_round_by_round() -> None:
     assert "true_vs_ours" not in by["p"] and "true_tilt_rms" not in by["p"]
     text = bench.summary_table(bench.summary(rows))
     assert "true / ours 1.10 [1.00-1.20]" in text and "about mean / ours 1.25 [0.50-2.00]" in text
+    assert "true yaw 0.0150 [0.0100-0.0200]" in text and "true yaw 0.3000 [0.3000-0.3000]" in text
