@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_disturbance.py"
@@ -59,8 +60,6 @@ def test_the_figure_draws_the_rounds_spread(tmp_path: Path) -> None:
 def test_the_tilt_about_its_mean_leaves_out_a_steady_offset() -> None:
     """A vehicle held 0.1° off in roll (an estimator's bias, on the truth) swinging ±0.02° in pitch at 1 Hz: its
     tilt RMS carries the offset, its tilt about the mean only the swing (0.02/√2 over whole periods)."""
-    import numpy as np
-
     t = np.arange(0.0, 10.0, 0.01)
     att = np.column_stack([t, np.full_like(t, np.radians(0.1)), np.radians(0.02) * np.sin(2 * np.pi * t),
                            np.zeros_like(t)])
