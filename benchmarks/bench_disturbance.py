@@ -334,21 +334,26 @@ def summary(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return out
 
 
+def _span(s: dict[str, float], digits: int) -> str:
+    """A spread of :func:`_spread` as "median [min-max]"."""
+    return f"{s['median']:.{digits}f} [{s['min']:.{digits}f}-{s['max']:.{digits}f}]"
+
+
 def summary_table(entries: list[dict[str, Any]]) -> str:
     lines = [f"{'condition':<10}{'law':<13}{'tilt rms median [min-max]':>30}{'yaw rms median':>16}"
              f"{'tilt / ours, same round':>32}"]
     for e in entries:
         t, y = e["tilt_rms"], e["yaw_rms"]
         vs = e.get("vs_ours")
-        ratio = f"{vs['median']:.2f} [{vs['min']:.2f}-{vs['max']:.2f}]" if vs else ""
+        ratio = _span(vs, 2) if vs else ""
         true = ""
         for key, label in (("true_tilt_rms", "true tilt"), ("true_tilt_dev_rms", "about its mean"),
                            ("true_yaw_rms", "true yaw")):
             if (tt := e.get(key)) is not None:
-                true += f"  {label} {tt['median']:.4f} [{tt['min']:.4f}-{tt['max']:.4f}]"
+                true += f"  {label} {_span(tt, 4)}"
         for key, label in (("true_vs_ours", "true / ours"), ("true_dev_vs_ours", "about mean / ours")):
-            if (vs := e.get(key)) is not None:
-                true += f"  {label} {vs['median']:.2f} [{vs['min']:.2f}-{vs['max']:.2f}]"
+            if (rv := e.get(key)) is not None:
+                true += f"  {label} {_span(rv, 2)}"
         lines.append(f"{e['condition']:<10}{e['law']:<13}{t['median']:>12.4f} [{t['min']:.4f}-{t['max']:.4f}]"
                      f"  n={t['n']}{y['median']:>12.4f}{ratio:>32}{true}")
     return "\n".join(lines)

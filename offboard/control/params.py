@@ -9,7 +9,7 @@ A parameter file has these tables (see params/paper.toml for a commented example
                    ``attitude_filter_s``, the complementary filter on the measured attitude (0 = off; D14),
                    ``rate_bias``, whether that filter learns the reported rates' bias (default true), and
                    ``ndo_residual``, what the NDO compares with its prediction: ``"angle"`` (default: the new
-                   angle and rate, D1; every preset) or ``"rate"`` (the new rate alone, D22).
+                   angle and rate, D1) or ``"rate"`` (the new rate alone, D22; ArduCopter's rates presets).
 * ``[design]``     :class:`~offboard.control.design.DesignSpec`, coefficients or poles, for every axis;
                    ``[design.yaw]`` overrides any of its keys for yaw alone (D16).
 * ``[limits]``     ``saturation`` per channel (N, N, N·m; 0 = none) and ``d_hat_bound_rad_s2``.
