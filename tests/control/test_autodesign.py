@@ -90,7 +90,7 @@ def test_the_base_sets_cap_bounds_the_ratio_and_the_file_says_so() -> None:
     from offboard.control.params import load_param_set
 
     base = load_param_set("rates_ardupilot_250hz")
-    assert base.ndo_ratio_max == 1.375 and base.design_spec.ndo_notch_hz == 18.0
+    assert base.ndo_ratio_max == 1.375 and base.design_spec.ndo_notch_hz == 21.0
     loop = AxisLoop("rates", 0.024, 1.017, tau_s=0.0153, residual=0.004)
     free = choose_axis(loop, base.design_spec, 0.004, ladder=(16.0,))
     capped = choose_axis(loop, base.design_spec, 0.004, ladder=(16.0,), ratio_max=base.ndo_ratio_max)

@@ -69,7 +69,7 @@ def test_a_base_whose_yaw_has_its_own_notch_keeps_it_in_the_file(yaw_notch: tupl
     out = tmp_path / "ap.toml"
     out.write_text(tomli_w.dumps(design_file(base, "rates", FITS, 248.0, "ardupilot", out, _choices())))
     flown = load_param_set(out)
-    assert (flown.design_spec.ndo_notch_hz, flown.design_spec.ndo_notch_bw_hz) == (18.0, 10.0)  # roll/pitch's
+    assert (flown.design_spec.ndo_notch_hz, flown.design_spec.ndo_notch_bw_hz) == (21.0, 10.0)  # roll/pitch's
     assert flown.yaw_design_spec is not None
     assert (flown.yaw_design_spec.ndo_notch_hz, flown.yaw_design_spec.ndo_notch_bw_hz) == yaw_notch
 
