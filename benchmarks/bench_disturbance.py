@@ -21,16 +21,16 @@ torque):
   −3.3 to +1.1 rad/s² over 20 s), on PX4 as ``CA_ROTOR0_CT`` × (1 + 0.006 per N·m) (rotor 0 given 80–125 % of
   the thrust it needs). The values sent are written beside the ``.tlog`` (``gust-LAW.disturbance.csv``).
 
-Each run: `offboard run --engage` (with ``--arm --takeoff 5`` the first time), 8 s to settle, the disturbance
-sent by a ground station on the SITL's GCS link at the first sample of ``--hold-s`` of ATTITUDE as that ground
-station sees it (so the onset is in the hold; the values read back after it, a lost set is an error), the
-disturbance cleared, SIGINT (hand-back to the hold mode), 4 s for the autopilot to recover. Metrics per axis
-over the hold: RMS and peak of the attitude error (roll, pitch against level; yaw against the heading held at
-engage) and the tilt (√(φ² + θ²)). The same again for the simulator's ground truth (``true_*``, and its rows in
+Each run: `offboard run --engage` (with ``--arm --takeoff 5`` the first time), 8 s to settle (45 s after the
+take-off), the disturbance sent by a ground station on the SITL's GCS link at the first sample of ``--hold-s`` of
+ATTITUDE as that ground station sees it (so the onset is in the hold; the values read back after it, a lost set is
+an error), the disturbance cleared, SIGINT (hand-back to the hold mode), 4 s for the autopilot to recover. Metrics
+per axis over the hold: RMS and peak of the attitude error (roll, pitch against level; yaw against the heading held
+at engage) and the tilt (√(φ² + θ²)). The same again for the simulator's ground truth (``true_*``, and its rows in
 ``LAW.truth.csv``): PX4 streams SIH's vehicle_attitude_groundtruth as HIL_STATE_QUATERNION when asked, ArduPilot
 SITL its physics' attitude as SIMSTATE. ATTITUDE is the EKF's estimate, and in still air the laws differ by
-hundredths of a degree, the estimator's own size. ``tilt_dev_rms`` (and ``true_tilt_dev_rms``) is the tilt about
-the hold's mean roll and pitch: on the truth, what the law moves without the estimator's steady bias (ArduCopter's
+hundredths of a degree, the estimator's own size. ``tilt_dev_rms`` (and ``true_tilt_dev_rms``) is the tilt about the
+hold's mean roll and pitch: on the truth, what the law moves without the estimator's steady bias (ArduCopter's
 SIMSTATE sits ~0.1° off the level its EKF reports).
 
 ``--repeat N`` flies every condition N rounds, the laws in a rotated order each round (so none is always flown
@@ -182,6 +182,12 @@ def heading_of(rows: np.ndarray) -> float:
     return float(np.unwrap(rows[:, 3]).mean()) if len(rows) else 0.0
 
 
+# After the take-off, longer: the first hold is a still-air one, and on ArduCopter the first hold after take-off
+# drifted in yaw both times on 2026-12-25 (true yaw 0.27-0.28 deg RMS; the offset of its reported rates settles
+# over the first 20-40 s of a hover: docs/disturbance.md).
+FIRST_SETTLE_S = 45.0
+
+
 def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance, first: bool,
         out: Path) -> dict[str, Any]:
     tag = f"{dist.name}-{law}"
@@ -200,7 +206,7 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
         if not s.wait_for(r"in control", 150):
             row["error"] = "never in control: " + "".join(s.lines[-5:])
             return row
-        time.sleep(8.0)
+        time.sleep(FIRST_SETTLE_S if first else 8.0)
         g.drain()
         truth: list[tuple[float, float, float, float]] = []
         heading_rows = g.attitude(0.5, truth=truth)
