@@ -8,8 +8,9 @@ Three things, each from the recording alone:
   observer runs on is the vehicle's, and the twist is what the SITL says it is;
 * our observer's estimate (d̂, the service's DHAT_R/_P telemetry at 10 Hz) reaches most of the injected twist
   within 0.3 s, with its sign;
-* then falls back within a second although the twist stays on: ArduCopter's rate-loop integrator takes the
-  torque over (its loop is the observer's plant), which is why the NDO's share of the rejection is the onset
+* then falls back within a second although the twist stays on: ArduCopter takes the torque over (its loop is
+  the observer's plant; with its rate PID's I at 1e-5 as fast, so it is the attitude target its rate mode
+  integrates, docs/disturbance.md 2026-12-25), which is why the NDO's share of the rejection is the onset
   (docs/disturbance.md).
 What this holds is the flight (the estimate as flown, and the preset's identified loop as the model of that
 vehicle): a change to the shipped preset's record that no longer explains the vehicle fails it; the code flown
