@@ -53,6 +53,10 @@ def pi_loop_time_constant(p: float, i: float) -> float:
     return float(t[np.argmax(y >= 1.0 - math.exp(-1.0))])
 
 
+# In the long group since 2026-12-25: ~40 s of real-time flight, and the README's command had reached 290-316 s
+# of its 5 minutes on the 2-core machine; the rest of this module's identification flights are there already.
+@pytest.mark.long
+@pytest.mark.paired
 def test_identify_finds_the_rate_loop_the_bridge_flies_and_writes_a_design_that_flies(
     vehicle: Callable[..., Vehicle], service: Callable[..., Service], tmp_path: Path
 ) -> None:
