@@ -53,7 +53,7 @@ def holds() -> dict[float, Errors]:
     return {notch: _errors(name) for notch, name in HOLDS.items()}
 
 
-def test_without_the_observer_the_loops_mode_is_at_22_to_23_hz(holds: dict[float, Errors]) -> None:
+def test_without_the_observer_the_loops_mode_is_near_22_hz(holds: dict[float, Errors]) -> None:
     f, p = tilt_spectrum(holds[0.0], RATE_HZ)
     look = (f >= MODE_MIN_HZ) & (f <= 0.45 * RATE_HZ)
     peak = float(f[look][np.argmax(p[look])])
