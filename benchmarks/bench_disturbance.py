@@ -186,6 +186,7 @@ def heading_of(rows: np.ndarray) -> float:
 # drifted in yaw both times on 2026-12-25 (true yaw 0.27-0.28 deg RMS; the offset of its reported rates settles
 # over the first 20-40 s of a hover: docs/disturbance.md).
 FIRST_SETTLE_S = 45.0
+SETTLE_S = 8.0
 
 
 def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance, first: bool,
@@ -206,7 +207,7 @@ def fly(g: GroundStation, args: argparse.Namespace, law: str, dist: Disturbance,
         if not s.wait_for(r"in control", 150):
             row["error"] = "never in control: " + "".join(s.lines[-5:])
             return row
-        time.sleep(FIRST_SETTLE_S if first else 8.0)
+        time.sleep(FIRST_SETTLE_S if first else SETTLE_S)
         g.drain()
         truth: list[tuple[float, float, float, float]] = []
         heading_rows = g.attitude(0.5, truth=truth)

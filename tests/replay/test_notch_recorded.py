@@ -18,10 +18,9 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
-from offboard.control.still_air import MODE_MIN_HZ, mode_of, tilt_spectrum
+from offboard.control.still_air import hold_of, mode_of, tilt_spectrum
 from tests.replay.recorded import frames
 
 Errors = list[tuple[float, float, float]]
@@ -39,8 +38,7 @@ def _errors(name: str) -> Errors:
 
 
 def _tilt_rms(e: Errors) -> float:
-    a = np.asarray(e)[:, :2]
-    return float(np.sqrt(np.mean(np.sum((a - a.mean(axis=0)) ** 2, axis=1))))
+    return hold_of(e).tilt_rms_rad  # the still-air check's own figure
 
 
 def _band(e: Errors, lo: float, hi: float) -> float:
@@ -54,10 +52,8 @@ def holds() -> dict[float, Errors]:
 
 
 def test_without_the_observer_the_loops_mode_is_near_22_hz(holds: dict[float, Errors]) -> None:
-    f, p = tilt_spectrum(holds[0.0], RATE_HZ)
-    look = (f >= MODE_MIN_HZ) & (f <= 0.45 * RATE_HZ)
-    peak = float(f[look][np.argmax(p[look])])
-    assert 21.8 <= peak <= 23.5, peak
+    mode = mode_of(holds[0.0], holds[0.0], RATE_HZ)  # the largest peak above 4 Hz, as the check finds it
+    assert mode is not None and 21.8 <= mode.freq_hz <= 23.5, mode
 
 
 def test_the_18_hz_notch_moves_the_mode_down_and_up_and_costs_still_air(holds: dict[float, Errors]) -> None:
